@@ -1,0 +1,79 @@
+"""PWM <-> thrust for ESC-driven thrusters (shared by simulator and controller).
+
+The normalised demand s = (pwm - neutral) / half_range lies in [-1, 1]; inside the deadband
+around neutral the thruster gives nothing. Curves:
+- ``linear``: F = s * F_max (F_max forward or reverse by the sign of s);
+- ``quadratic``: F = s |s| * F_max, as ArduPilot's SITL submarine (SIM_Submarine.cpp);
+- ``t200``: odd polynomial F(s) = sum c_k s^(2k+1), Blue Robotics T200 fit transcribed from
+  von Benzon et al. 2022 (see configs/vehicles/bluerov2_heavy.toml).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CURVE_KINDS = ("linear", "quadratic", "t200")
+
+
+@dataclass(frozen=True)
+class ThrustCurve:
+    """Static thrust map of one thruster model; limits are positive magnitudes in N."""
+
+    kind: str
+    max_forward_n: float
+    max_reverse_n: float
+    deadband_us: float = 0.0
+    pwm_neutral: float = 1500.0
+    pwm_half_range: float = 400.0
+    poly_coeffs: tuple[float, ...] = ()
+    _table: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        pwm = np.linspace(self.pwm_min, self.pwm_max, 1601)
+        object.__setattr__(self, "_table", (pwm, self.thrust(pwm)))
+
+    @property
+    def pwm_min(self) -> float:
+        return self.pwm_neutral - self.pwm_half_range
+
+    @property
+    def pwm_max(self) -> float:
+        return self.pwm_neutral + self.pwm_half_range
+
+    def _shape(self, s: np.ndarray) -> np.ndarray:
+        if self.kind == "linear":
+            return s
+        if self.kind == "quadratic":
+            return s * np.abs(s)
+        powers = np.stack([s ** (2 * k + 1) for k in range(len(self.poly_coeffs))])
+        return np.tensordot(np.asarray(self.poly_coeffs), powers, axes=1) / self._poly_at_one
+
+    @property
+    def _poly_at_one(self) -> float:
+        return float(sum(self.poly_coeffs))
+
+    def thrust(self, pwm: np.ndarray | float) -> np.ndarray:
+        """Thrust (N) for a PWM pulse width (us); clamped to the PWM range."""
+        pwm = np.clip(np.asarray(pwm, dtype=float), self.pwm_min, self.pwm_max)
+        s = (pwm - self.pwm_neutral) / self.pwm_half_range
+        shaped = self._shape(s)
+        scale = np.where(s >= 0.0, self.max_forward_n, self.max_reverse_n)
+        inside = np.abs(pwm - self.pwm_neutral) <= self.deadband_us
+        return np.where(inside, 0.0, shaped * scale)
+
+    def pwm(self, thrust_n: np.ndarray | float) -> np.ndarray:
+        """PWM (us) that gives a thrust (N): the inverse of `thrust`, saturated at the limits.
+
+        Zero thrust maps to neutral; a small non-zero thrust maps to just outside the deadband.
+        """
+        thrust_n = np.asarray(thrust_n, dtype=float)
+        pwm_grid, f_grid = self._table
+        above = pwm_grid > self.pwm_neutral + self.deadband_us
+        below = pwm_grid < self.pwm_neutral - self.deadband_us
+        # A fitted polynomial may bend back near full demand; invert its monotone envelope.
+        fwd = np.interp(thrust_n, np.maximum.accumulate(f_grid[above]), pwm_grid[above])
+        rev_f = np.minimum.accumulate(f_grid[below][::-1])[::-1]
+        rev = np.interp(thrust_n, rev_f, pwm_grid[below])
+        return np.where(thrust_n > 0.0, fwd, np.where(thrust_n < 0.0, rev, self.pwm_neutral))

@@ -1,0 +1,67 @@
+"""Attitude kinematics with unit quaternions q = [eta, eps1, eps2, eps3] (scalar first).
+
+The state carries a quaternion so that pitch through +-90 deg is not singular; Euler angles
+(zyx / 3-2-1 convention, thesis eq. 4.9) are for input and output only (Fossen 2011, 2.2.2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Unit quaternion of R = Rz(psi) Ry(theta) Rx(phi) (Fossen 2011 eq. 2.79, inverted)."""
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
+
+
+def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
+    """R_b^n(q) (Fossen 2011 eq. 2.72)."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
+    """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (Fossen 2011 eq. 2.86)."""
+    w, x, y, z = q
+    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z))))
+    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.array([phi, theta, psi])
+
+
+def quaternion_rate(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """q_dot = T_q(q) omega, omega = [p q r] (Fossen 2011 eq. 2.78)."""
+    w, x, y, z = q
+    p, qq, r = omega
+    return 0.5 * np.array(
+        [
+            -x * p - y * qq - z * r,
+            w * p - z * qq + y * r,
+            z * p + w * qq - x * r,
+            -y * p + x * qq + w * r,
+        ]
+    )
+
+
+def unwrap_yaw(previous_unwrapped: float, psi_wrapped: float) -> float:
+    """Continue an unwrapped yaw with a new wrapped sample (steps below pi between samples)."""
+    delta = (psi_wrapped - previous_unwrapped + math.pi) % (2 * math.pi) - math.pi
+    return previous_unwrapped + delta

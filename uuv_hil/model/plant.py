@@ -1,0 +1,158 @@
+"""The simulated vehicle over time: state, thrusters, current and the RK4 step.
+
+No I/O and no clock: the caller (scenario runner, MAVLink endpoint, lockstep loop) decides
+when to command and how far to advance, so the same plant serves every transport.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from firmware_stub.vehicle import Vehicle
+from uuv_hil.model.actuators import ThrusterBank
+from uuv_hil.model.current import CurrentModel, OceanCurrent
+from uuv_hil.model.dynamics import (
+    STATE_SIZE,
+    ForceTerms,
+    force_terms,
+    model_params,
+    state_derivative,
+)
+from uuv_hil.model.integrator import rk4_step
+from uuv_hil.model.kinematics import (
+    euler_from_quaternion,
+    quaternion_from_euler,
+    rotation_from_quaternion,
+    unwrap_yaw,
+)
+
+STATE_COMPONENTS = ("x", "y", "z", "q0", "q1", "q2", "q3", "u", "v", "w", "p", "q", "r")
+
+
+class DivergenceError(RuntimeError):
+    """The state became NaN or infinite (or left any plausible range)."""
+
+    def __init__(self, time_s: float, component: str, value: float) -> None:
+        self.time_s = time_s
+        self.component = component
+        super().__init__(
+            f"simulation diverged at t = {time_s:.4f} s: state component {component} = {value}"
+        )
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """A snapshot of the vehicle: eta with yaw unwrapped, body velocities and what drives them."""
+
+    time_s: float
+    eta: np.ndarray  # [x y z phi theta psi] m, rad (NED; psi unwrapped)
+    nu: np.ndarray  # [u v w p q r] m/s, rad/s (body FRD)
+    nu_dot: np.ndarray  # body-frame acceleration
+    quaternion: np.ndarray  # body -> NED, scalar first
+    thrust_commanded_n: np.ndarray
+    thrust_actual_n: np.ndarray
+    forces: ForceTerms
+    current_ned_m_s: np.ndarray
+
+    @property
+    def depth_m(self) -> float:
+        return float(self.eta[2])
+
+
+# A state beyond these magnitudes is treated as divergence (a UUV at 1 km/s is a bug).
+_STATE_BOUND = 1e6
+
+
+class Plant:
+    """6-DOF vehicle integrated with fixed-step RK4; commands are held over each step."""
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        *,
+        fidelity: str = "full",
+        dt_s: float = 1e-3,
+        eta0: np.ndarray | None = None,
+        nu0: np.ndarray | None = None,
+        current: CurrentModel | None = None,
+        ideal_thrusters: bool = False,
+    ) -> None:
+        if dt_s <= 0:
+            raise ValueError("dt_s must be positive")
+        self.vehicle = vehicle
+        self.fidelity = fidelity
+        self.dt_s = dt_s
+        self.params = model_params(vehicle, fidelity)
+        self.thrusters = ThrusterBank(vehicle, ideal=ideal_thrusters)
+        self.current = OceanCurrent(current or CurrentModel())
+        eta0 = np.zeros(6) if eta0 is None else np.asarray(eta0, dtype=float)
+        nu0 = np.zeros(6) if nu0 is None else np.asarray(nu0, dtype=float)
+        self.x = np.empty(STATE_SIZE)
+        self.x[0:3] = eta0[:3]
+        self.x[3:7] = quaternion_from_euler(*eta0[3:])
+        self.x[7:13] = nu0
+        self._yaw = float(eta0[5])
+        self._wrench: np.ndarray | None = None
+        self.steps = 0
+
+    @property
+    def time_s(self) -> float:
+        return self.steps * self.dt_s
+
+    def command_thrust(self, thrust_n: np.ndarray) -> None:
+        """Drive the vehicle through its thrusters (N per thruster)."""
+        self.thrusters.command(thrust_n)
+        self._wrench = None
+
+    def command_wrench(self, tau: np.ndarray) -> None:
+        """Apply an ideal body wrench [X Y Z K M N] directly (thesis 5.3.3), bypassing thrusters."""
+        self._wrench = np.asarray(tau, dtype=float).copy()
+
+    def _tau(self) -> np.ndarray:
+        if self._wrench is not None:
+            return self._wrench
+        return self.vehicle.L @ self.thrusters.actual_n
+
+    def step(self) -> None:
+        """Advance one physics step dt."""
+        self.thrusters.advance(self.dt_s)
+        v_c = self.current.advance(self.dt_s)
+        x = rk4_step(state_derivative, self.x, self.dt_s, self._tau(), self.params, v_c)
+        x[3:7] /= np.sqrt(x[3:7] @ x[3:7])
+        self.steps += 1
+        bad = ~np.isfinite(x) | (np.abs(x) > _STATE_BOUND)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DivergenceError(self.time_s, STATE_COMPONENTS[i], float(x[i]))
+        self.x = x
+        self._yaw = unwrap_yaw(self._yaw, euler_from_quaternion(x[3:7])[2])
+
+    def advance(self, duration_s: float) -> None:
+        """Advance by a whole number of steps covering duration_s (rounded to the step)."""
+        for _ in range(round(duration_s / self.dt_s)):
+            self.step()
+
+    def state(self) -> VehicleState:
+        """The current snapshot, with the force terms and acceleration at this instant."""
+        q = self.x[3:7].copy()
+        nu = self.x[7:13].copy()
+        tau = self._tau()
+        v_c = self.current.velocity_ned
+        R = rotation_from_quaternion(q)
+        terms = force_terms(R, nu, tau, self.params, v_c)
+        nu_dot = self.params.M_inv @ terms.total()
+        euler = euler_from_quaternion(q)
+        eta = np.concatenate([self.x[0:3], euler[:2], [self._yaw]])
+        return VehicleState(
+            time_s=self.time_s,
+            eta=eta,
+            nu=nu,
+            nu_dot=nu_dot,
+            quaternion=q,
+            thrust_commanded_n=self.thrusters.commanded_n.copy(),
+            thrust_actual_n=self.thrusters.actual_n.copy(),
+            forces=terms,
+            current_ned_m_s=np.array(v_c),
+        )
