@@ -1,0 +1,47 @@
+"""`uuv-hil` command line: one subcommand per module in uuv_hil/commands/.
+
+Each command module exposes `register(subparsers)`, which adds its parser and sets
+`func(args) -> int` (the exit code). User mistakes raise ConfigError (exit 2, one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from firmware_stub.config import ConfigError
+
+# Subcommands in the order `--help` lists them.
+COMMANDS = ("run",)
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="uuv-hil",
+        description="Hardware-in-the-loop simulator, ArduSub-style MAVLink bridge and MCAP "
+        "logger for small underwater vehicles.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"uuv_hil.commands.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ConfigError as exc:
+        print(f"uuv-hil {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"uuv-hil {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
