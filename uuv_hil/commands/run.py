@@ -1,0 +1,93 @@
+"""`uuv-hil run`: run scenario files (or folders of them) and report pass/fail."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from firmware_stub.config import ConfigError
+from firmware_stub.vehicle_math import DOF_NAMES
+from uuv_hil.model.plant import DivergenceError
+from uuv_hil.scenario.config import load_scenario
+from uuv_hil.scenario.runner import run_scenario
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run HIL scenarios and check their pass criteria",
+        description="Run one or more scenario files (TOML, see configs/scenarios/) or folders "
+        "of them. Exit code 0 when every criterion of every scenario holds, 1 when one "
+        "fails, 2 for bad input.",
+    )
+    p.add_argument(
+        "scenarios",
+        nargs="+",
+        type=Path,
+        metavar="SCENARIO",
+        help="scenario .toml file or a folder searched for *.toml",
+    )
+    p.add_argument(
+        "--summary",
+        type=Path,
+        metavar="OUT.json",
+        help="write the summary JSON (a list when several scenarios ran)",
+    )
+    p.set_defaults(func=main)
+
+
+def scenario_files(paths: list[Path]) -> list[Path]:
+    """Expand folders into their *.toml files (sorted); keep files as given."""
+    files: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found = sorted(path.rglob("*.toml"))
+            if not found:
+                raise ConfigError(path, "", "folder holds no scenario .toml files")
+            files.extend(found)
+        elif path.is_file():
+            files.append(path)
+        else:
+            raise ConfigError(path, "", "no such scenario file or folder")
+    return files
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """A short human-readable account of one run."""
+    eta = summary["final"]["eta"]
+    where = ", ".join(f"{n} {v:+.3f}" for n, v in zip(DOF_NAMES, eta, strict=True))
+    verdict = "PASS" if summary["passed"] else "FAIL"
+    lines = [
+        f"{summary['scenario']}: {summary['vehicle']}, {summary['fidelity']} model, "
+        f"{summary['duration_s']:g} s, transport {summary['transport']}",
+        f"  final eta (m, rad): {where}",
+    ]
+    lines += [
+        f"  [{'ok' if c['ok'] else 'FAIL'}] {c['name']}: {c['value']:.4g} "
+        f"(must be {'<=' if c['bound'] == 'max' else '>='} {c['limit']:g})"
+        for c in summary["checks"]
+    ]
+    lines.append(
+        f"  {verdict} ({sum(c['ok'] for c in summary['checks'])}/{len(summary['checks'])} checks)"
+    )
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    scenarios = [load_scenario(path) for path in scenario_files(args.scenarios)]
+    summaries = []
+    for scenario in scenarios:
+        try:
+            summary = run_scenario(scenario)
+        except DivergenceError as exc:
+            raise ConfigError(
+                scenario.path, "", f"{exc}; reduce dt_s or check the vehicle"
+            ) from None
+        print(describe(summary), flush=True)
+        summaries.append(summary)
+    if args.summary:
+        document = summaries[0] if len(summaries) == 1 else summaries
+        args.summary.write_text(json.dumps(document, indent=2) + "\n")
+    return 0 if all(s["passed"] for s in summaries) else 1

@@ -1,0 +1,184 @@
+"""Scenario files: which vehicle, how to simulate it, who controls it, and what must hold.
+
+A scenario is TOML under configs/scenarios/; paths inside it are relative to the file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from firmware_stub.config import TableReader, load_toml
+from firmware_stub.vehicle import Vehicle, load_vehicle
+from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES
+from uuv_hil.model.current import CurrentModel
+from uuv_hil.model.dynamics import FIDELITIES
+
+TRANSPORTS = ("direct",)
+CONTROLLER_KINDS = ("open_loop", "pd")
+PD_OUTPUTS = ("wrench", "thrusters")
+THRUSTER_MODELS = ("realistic", "ideal")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """`open_loop`: constant thrust_n. `pd`: eq. 5.53 gains, reference and output kind."""
+
+    kind: str
+    thrust_n: np.ndarray | None = None
+    k1: np.ndarray | None = None
+    k2: np.ndarray | None = None
+    reference_eta: np.ndarray | None = None
+    output: str = "thrusters"
+
+
+@dataclass(frozen=True)
+class Check:
+    """A pass criterion: `quantity` (minus `target`, in magnitude, when given) against a bound."""
+
+    name: str
+    quantity: str
+    bound: str  # "max" or "min"
+    limit: float
+    target: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    path: Path
+    description: str
+    vehicle: Vehicle
+    vehicle_path: Path
+    fidelity: str
+    thrusters: str
+    duration_s: float
+    dt_s: float
+    control_rate_hz: float
+    seed: int
+    transport: str
+    eta0: np.ndarray
+    nu0: np.ndarray
+    current: CurrentModel
+    controller: ControllerConfig
+    checks: tuple[Check, ...]
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+def _quantity_names() -> set[str]:
+    names = {f"{w}.eta.{d}" for w in ("final", "max", "min", "max_abs") for d in DOF_NAMES}
+    names |= {f"final_error.eta.{d}" for d in DOF_NAMES}
+    names |= {f"{w}.nu.{d}" for w in ("final", "max", "min", "max_abs") for d in NU_NAMES}
+    names |= {f"initial_command.wrench.{d}" for d in WRENCH_NAMES}
+    names |= {"final_error.horizontal", "max_abs.thrust_n"}
+    return names
+
+
+QUANTITIES = frozenset(_quantity_names())
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (and the vehicle it names)."""
+    path = Path(path)
+    top = TableReader(load_toml(path), path)
+    vehicle_path = (path.parent / top.string("vehicle")).resolve()
+    if not vehicle_path.is_file():
+        raise top.error("vehicle", f"no vehicle file at {vehicle_path}")
+    vehicle = load_vehicle(vehicle_path)
+    dt = top.number("dt_s", positive=True, maximum=0.1)
+    rate = top.number("control_rate_hz", positive=True, maximum=1e4)
+    steps_per_tick = 1.0 / (rate * dt)
+    if abs(steps_per_tick - round(steps_per_tick)) > 1e-6 or round(steps_per_tick) < 1:
+        raise top.error(
+            "control_rate_hz",
+            f"the control period 1/{rate:g} s must be a whole number of physics steps dt_s = {dt:g}",
+        )
+    initial = top.table("initial", {})
+    eta0 = initial.vector("eta", 6, [0.0] * 6)
+    nu0 = initial.vector("nu", 6, [0.0] * 6)
+    initial.done()
+    scenario = Scenario(
+        name=top.string("name", path.stem),
+        path=path,
+        description=top.string("description", ""),
+        vehicle=vehicle,
+        vehicle_path=vehicle_path,
+        fidelity=top.string("fidelity", "full", choices=FIDELITIES),
+        thrusters=top.string("thrusters", "realistic", choices=THRUSTER_MODELS),
+        duration_s=top.number("duration_s", positive=True, maximum=86400.0),
+        dt_s=dt,
+        control_rate_hz=rate,
+        seed=top.integer("seed", 0, minimum=0),
+        transport=top.string("transport", "direct", choices=TRANSPORTS),
+        eta0=eta0,
+        nu0=nu0,
+        current=_read_current(top),
+        controller=_read_controller(top.table("controller"), vehicle),
+        checks=tuple(_read_check(c, vehicle) for c in top.tables("checks", [])),
+    )
+    top.done()
+    return scenario
+
+
+def _read_current(top: TableReader) -> CurrentModel:
+    if not top.has("current"):
+        return CurrentModel(seed=0)
+    c = top.table("current")
+    model = CurrentModel(
+        mean_ned_m_s=tuple(c.vector("mean_ned_m_s", 3, [0.0, 0.0, 0.0], maximum=10.0)),
+        sigma_m_s=c.number("sigma_m_s", 0.0, non_negative=True, maximum=10.0),
+        time_constant_s=c.number("time_constant_s", 60.0, positive=True),
+        seed=top.integer("seed", 0, minimum=0),
+    )
+    c.done()
+    return model
+
+
+def _read_controller(c: TableReader, vehicle: Vehicle) -> ControllerConfig:
+    kind = c.string("kind", choices=CONTROLLER_KINDS)
+    if kind == "open_loop":
+        config = ControllerConfig(kind=kind, thrust_n=c.vector("thrust_n", vehicle.n_thrusters))
+    else:
+        config = ControllerConfig(
+            kind=kind,
+            k1=_gain(c, "k1"),
+            k2=_gain(c, "k2"),
+            reference_eta=c.vector("reference_eta", 6),
+            output=c.string("output", "thrusters", choices=PD_OUTPUTS),
+        )
+    c.done()
+    return config
+
+
+def _gain(c: TableReader, name: str) -> np.ndarray:
+    """A gain per DOF: one number for all six, or a list of six."""
+    if isinstance(c.raw(name), list):
+        return c.vector(name, 6, positive=True)
+    return np.full(6, c.number(name, positive=True))
+
+
+def _read_check(c: TableReader, vehicle: Vehicle) -> Check:
+    quantity = c.string("quantity")
+    thrusters = {f"initial_command.thrust_n.{i + 1}" for i in range(vehicle.n_thrusters)}
+    if quantity not in QUANTITIES | thrusters:
+        raise c.error(
+            "quantity",
+            f"unknown quantity {quantity!r}; one of {', '.join(sorted(QUANTITIES | thrusters))}",
+        )
+    if c.has("max") == c.has("min"):
+        raise c.error("max", "give exactly one of max or min")
+    bound = "max" if c.has("max") else "min"
+    check = Check(
+        name=c.string("name", quantity),
+        quantity=quantity,
+        bound=bound,
+        limit=c.number(bound),
+        target=c.number("target") if c.has("target") else None,
+    )
+    c.done()
+    return check
