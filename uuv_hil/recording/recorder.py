@@ -1,0 +1,444 @@
+"""Write one run to one MCAP file: chunked, zstd, flushed often, finalised on every exit.
+
+Durability: a chunk is closed and handed to the OS at least every `FLUSH_INTERVAL_S` of
+wall time (a background thread) and whenever it spans 1 s of simulation time, so a run
+killed with SIGKILL loses at most its last second; `uuv-hil log recover` rebuilds the
+summary and index of such a file. Normal exit, exceptions, Ctrl-C and SIGTERM (with
+`raise_on_sigterm`) reach `close()`, which writes the summary and index.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from google.protobuf.message import Message
+from mcap.well_known import MessageEncoding
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_protobuf.schema import register_schema
+
+from firmware_stub.vehicle import Vehicle
+from uuv_hil.model.plant import VehicleState
+from uuv_hil.recording import schemas
+from uuv_hil.recording.mavlink_frames import MSGID_STATUSTEXT, split_frames, statustext
+
+CHUNK_SIZE_BYTES = 128 * 1024  # uncompressed; Rerun and Foxglove read 64-256 KiB chunks well
+FLUSH_INTERVAL_S = 0.5  # wall time between chunk closes (the spec asks for <= 1 s)
+MAX_CHUNK_SPAN_NS = 1_000_000_000  # simulation time one chunk may span
+LOG_LEVELS = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING}
+LOG_LEVELS |= {"warn": Log.WARNING, "error": Log.ERROR, "fatal": Log.FATAL}
+EVENT_SOURCE = "uuv-hil"
+_TOPIC_TYPES: dict[str, Any] = {
+    schemas.TOPIC_TF: FrameTransform,
+    schemas.TOPIC_POSE: PoseInFrame,
+    schemas.TOPIC_STATE: schemas.VehicleStateMsg,
+    schemas.TOPIC_THRUSTERS: schemas.ThrusterOutputsMsg,
+    schemas.TOPIC_CONTROLLER: schemas.ControllerStateMsg,
+    schemas.TOPIC_EVENTS: Log,
+    **dict.fromkeys(schemas.TOPIC_MAVLINK.values(), schemas.MavlinkFrameMsg),
+}
+_MEDIA_TYPES = {".toml": "application/toml", ".json": "application/json"}
+# Rotation world_enu -> world (NED): 180 degrees about (1, 1, 0)/sqrt(2), as x y z w.
+_ENU_FROM_NED_XYZW = (0.5**0.5, 0.5**0.5, 0.0, 0.0)
+
+
+def package_version() -> str:
+    try:
+        return version("uuv-hil")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def git_commit() -> str | None:
+    """The checkout's HEAD commit (with `-dirty` for local changes), if this is a git tree."""
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=40"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def default_log_path(scenario_name: str, logs_dir: Path = Path("logs")) -> Path:
+    """logs/<UTC timestamp>_<scenario>.mcap, never an existing file."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "-", scenario_name).strip("-.") or "run"
+    path = logs_dir / f"{stamp}_{safe}.mcap"
+    n = 1
+    while path.exists():
+        n += 1
+        path = logs_dir / f"{stamp}_{safe}_{n}.mcap"
+    return path
+
+
+def open_writer(stream: IO[bytes]) -> McapWriter:
+    """An MCAP writer with this project's chunking, compression and indexes, started."""
+    writer = McapWriter(stream, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.ZSTD)
+    writer.start(profile="", library=f"uuv-hil/{package_version()}")
+    return writer
+
+
+def close_chunk(writer: McapWriter) -> None:
+    """Write the open chunk now (the mcap library only does so when it fills up)."""
+    writer._Writer__finalize_chunk()  # type: ignore[attr-defined]
+
+
+def _xyzw(q_wxyz: np.ndarray) -> tuple[float, float, float, float]:
+    return float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0])
+
+
+class Recorder:
+    """The MCAP log of one run; every method is safe to call from any thread."""
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        scenario_name: str,
+        metadata: dict[str, str],
+        attachments: dict[str, bytes],
+        vehicle: Vehicle | None = None,
+    ) -> None:
+        """Open path and write the run metadata and attachments.
+
+        metadata: seed, command line and anything else the caller knows (strings); the
+        scenario, package version, git commit and command line are added when missing.
+        attachments: config files by name (e.g. "scenario.toml", "vehicle.toml"); text ones
+        are also copied into the `configs` metadata record. vehicle: gives the thruster names,
+        geometry (for thrust arrows in replay) and thrust curve (PWM of the forces).
+        """
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("wb")
+        self._writer = open_writer(self._file)
+        self._vehicle = vehicle
+        self._lock = threading.RLock()
+        self._closed = False
+        self._chunk_start_ns: int | None = None
+        self._sequence: dict[int, int] = {}
+        self.message_count = 0
+        self._channels = {
+            topic: self._register(topic, message_type, self._channel_metadata(topic))
+            for topic, message_type in _TOPIC_TYPES.items()
+        }
+        self._write_run_metadata(scenario_name, metadata, attachments)
+        self._write(
+            schemas.TOPIC_TF,
+            0.0,
+            FrameTransform(
+                parent_frame_id=schemas.FRAME_WORLD_ENU,
+                child_frame_id=schemas.FRAME_WORLD,
+                rotation=dict(zip("xyzw", _ENU_FROM_NED_XYZW, strict=True)),
+            ),
+        )
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_periodically, daemon=True)
+        self._flusher.start()
+        atexit.register(self.close)
+
+    def _register(self, topic: str, message_type: Any, metadata: dict[str, str]) -> int:
+        schema_id = register_schema(self._writer, message_type)
+        return self._writer.register_channel(
+            topic=topic,
+            message_encoding=MessageEncoding.Protobuf,
+            schema_id=schema_id,
+            metadata=metadata,
+        )
+
+    def _channel_metadata(self, topic: str) -> dict[str, str]:
+        if topic != schemas.TOPIC_THRUSTERS or self._vehicle is None:
+            return {}
+        return {
+            "thrusters": json.dumps(
+                [
+                    {
+                        "name": t.name,
+                        "position_m": t.position_m.tolist(),
+                        "direction": t.direction.tolist(),
+                    }
+                    for t in self._vehicle.thrusters
+                ]
+            )
+        }
+
+    def _write_run_metadata(
+        self, scenario_name: str, metadata: dict[str, str], attachments: dict[str, bytes]
+    ) -> None:
+        run = {
+            "scenario": scenario_name,
+            "package_version": package_version(),
+            "command_line": shlex.join(sys.argv),
+            "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "log_epoch_utc": schemas.LOG_EPOCH.isoformat(),
+        }
+        commit = git_commit()
+        if commit:
+            run["git_commit"] = commit
+        if self._vehicle is not None:
+            run["vehicle"] = self._vehicle.name
+        run |= {str(k): str(v) for k, v in metadata.items()}
+        self._writer.add_metadata("run", run)
+        configs: dict[str, str] = {}
+        for name, data in attachments.items():
+            now = time.time_ns()
+            media_type = (
+                "application/toml" if name.endswith(".toml") else "application/octet-stream"
+            )
+            self._writer.add_attachment(now, schemas.LOG_EPOCH_NS, name, media_type, data)
+            try:
+                configs[name] = data.decode("utf-8")
+            except UnicodeDecodeError:
+                continue
+        if configs:
+            self._writer.add_metadata("configs", configs)
+
+    def _write(self, topic: str, time_s: float, message: Message) -> None:
+        log_ns = schemas.log_time_ns(time_s)
+        channel = self._channels[topic]
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"{self.path}: recorder is closed")
+            if self._chunk_start_ns is None:
+                self._chunk_start_ns = log_ns
+            elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
+                self._flush()
+                self._chunk_start_ns = log_ns
+            sequence = self._sequence.get(channel, 0)
+            self._sequence[channel] = sequence + 1
+            self._writer.add_message(
+                channel_id=channel,
+                log_time=log_ns,
+                data=message.SerializeToString(),
+                publish_time=time.time_ns(),
+                sequence=sequence,
+            )
+            self.message_count += 1
+
+    def _flush(self) -> None:
+        close_chunk(self._writer)
+        self._file.flush()
+        self._chunk_start_ns = None
+
+    def _flush_periodically(self) -> None:
+        while not self._stop.wait(FLUSH_INTERVAL_S):
+            with self._lock:
+                if self._closed:
+                    return
+                self._flush()
+
+    def state(self, state: VehicleState, pwm_us: np.ndarray | None = None) -> None:
+        """Log a plant snapshot: /vehicle/state, /tf, /vehicle/pose and /vehicle/thrusters.
+
+        pwm_us: the PWM the vehicle was commanded with (MAVLink servo outputs), if any;
+        otherwise the commanded PWM is the thrust curve's inverse of the commanded force.
+        """
+        t = state.time_s
+        forces = state.forces
+        self._write(
+            schemas.TOPIC_STATE,
+            t,
+            schemas.VehicleStateMsg(
+                time_s=t,
+                eta=state.eta.tolist(),
+                nu=state.nu.tolist(),
+                nu_dot=state.nu_dot.tolist(),
+                quaternion=state.quaternion.tolist(),
+                depth_m=state.depth_m,
+                forces={
+                    "thrust": forces.thrust.tolist(),
+                    "damping": forces.damping.tolist(),
+                    "restoring": forces.restoring.tolist(),
+                    "coriolis": forces.coriolis.tolist(),
+                },
+                current_ned_m_s=state.current_ned_m_s.tolist(),
+            ),
+        )
+        stamp = _timestamp(t)
+        position = dict(zip("xyz", state.eta[:3].tolist(), strict=True))
+        rotation = dict(zip("xyzw", _xyzw(state.quaternion), strict=True))
+        self._write(
+            schemas.TOPIC_TF,
+            t,
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=schemas.FRAME_WORLD,
+                child_frame_id=schemas.FRAME_BODY,
+                translation=position,
+                rotation=rotation,
+            ),
+        )
+        self._write(
+            schemas.TOPIC_POSE,
+            t,
+            PoseInFrame(
+                timestamp=stamp,
+                frame_id=schemas.FRAME_WORLD,
+                pose={"position": position, "orientation": rotation},
+            ),
+        )
+        self._write(schemas.TOPIC_THRUSTERS, t, self._thruster_outputs(state, pwm_us))
+
+    def _thruster_outputs(self, state: VehicleState, pwm_us: np.ndarray | None) -> Message:
+        message = schemas.ThrusterOutputsMsg(
+            time_s=state.time_s,
+            commanded_n=state.thrust_commanded_n.tolist(),
+            actual_n=state.thrust_actual_n.tolist(),
+        )
+        if pwm_us is not None:
+            message.pwm_commanded_us.extend(np.asarray(pwm_us, dtype=float).tolist())
+        if self._vehicle is None:
+            return message
+        # One inverse-curve call for both vectors: it is the costliest part of a state.
+        n = state.thrust_actual_n.size
+        pwm = self._vehicle.thrust_curve.pwm(
+            np.concatenate([state.thrust_actual_n, state.thrust_commanded_n])
+        ).tolist()
+        message.pwm_actual_us.extend(pwm[:n])
+        if pwm_us is None:
+            message.pwm_commanded_us.extend(pwm[n:])
+        return message
+
+    def controller(
+        self,
+        time_s: float,
+        reference_eta: Sequence[float] | np.ndarray,
+        error_eta: Sequence[float] | np.ndarray,
+        wrench: Sequence[float] | np.ndarray,
+    ) -> None:
+        """Log the in-process controller: reference eta, error eta and demanded body wrench."""
+        self._write(
+            schemas.TOPIC_CONTROLLER,
+            time_s,
+            schemas.ControllerStateMsg(
+                time_s=time_s,
+                reference_eta=np.asarray(reference_eta, dtype=float).tolist(),
+                error_eta=np.asarray(error_eta, dtype=float).tolist(),
+                wrench=np.asarray(wrench, dtype=float).tolist(),
+            ),
+        )
+
+    def mavlink(self, time_s: float, direction: str, raw: bytes) -> None:
+        """Log the MAVLink bytes sent one way (one frame or a datagram of several).
+
+        STATUSTEXT frames are also written to /events, so callers need not log them twice.
+        """
+        topic = schemas.TOPIC_MAVLINK.get(direction)
+        if topic is None:
+            raise ValueError(f"direction must be one of {sorted(schemas.TOPIC_MAVLINK)}")
+        for frame in split_frames(raw):
+            self._write(
+                topic,
+                time_s,
+                schemas.MavlinkFrameMsg(
+                    time_s=time_s,
+                    raw=frame.raw,
+                    msgid=frame.msgid,
+                    name=frame.name,
+                    sysid=frame.sysid,
+                    compid=frame.compid,
+                    seq=frame.seq,
+                    direction=direction,
+                    mavlink_version=frame.version,
+                ),
+            )
+            if frame.version and frame.msgid == MSGID_STATUSTEXT:
+                level, text = statustext(frame)
+                source = f"STATUSTEXT {frame.sysid}/{frame.compid} {direction}"
+                self._log(time_s, level, text, source)
+
+    def event(self, time_s: float, level: str, text: str) -> None:
+        """Log a run event (scenario phase, check result, warning) to /events.
+
+        level: debug, info, warning, error or fatal.
+        """
+        self._log(time_s, level, text, EVENT_SOURCE)
+
+    def _log(self, time_s: float, level: str, text: str, source: str) -> None:
+        if level.lower() not in LOG_LEVELS:
+            raise ValueError(f"level must be one of {', '.join(LOG_LEVELS)}, got {level!r}")
+        message = Log(
+            timestamp=_timestamp(time_s),
+            level=LOG_LEVELS[level.lower()],
+            message=text,
+            name=source,
+        )
+        self._write(schemas.TOPIC_EVENTS, time_s, message)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self, summary: dict | None = None) -> None:
+        """Write the `summary` metadata (if given), the MCAP summary and index; idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._stop.set()
+            if summary is not None:
+                self._writer.add_metadata("summary", _summary_record(summary))
+            self._writer.finish()
+            self._file.close()
+        atexit.unregister(self.close)
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _timestamp(time_s: float) -> dict[str, int]:
+    seconds, nanos = divmod(schemas.log_time_ns(time_s), 1_000_000_000)
+    return {"seconds": seconds, "nanos": nanos}
+
+
+def _summary_record(summary: dict) -> dict[str, str]:
+    """Strings as they are, everything else as JSON (so `checks` stays structured)."""
+    return {
+        str(k): v if isinstance(v, str) else json.dumps(v, default=str) for k, v in summary.items()
+    }
+
+
+@contextmanager
+def raise_on_sigterm() -> Iterator[None]:
+    """Turn SIGTERM into SystemExit(143) inside the block, so `finally` and `with` clean up.
+
+    Only the main thread can install signal handlers; elsewhere this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _exit(signum: int, _frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, _exit)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
