@@ -399,6 +399,7 @@ class Recorder:
                 return
             self._closed = True
             self._stop.set()
+            self._flush()  # the summary record follows every message
             if summary is not None:
                 self._writer.add_metadata("summary", _summary_record(summary))
             self._writer.finish()
