@@ -79,6 +79,9 @@ class TableReader:
         if name in self.data:
             return self.data[name]
         if default is _MISSING:
+            for other in self.data:
+                if _si_name(other) == name:
+                    raise self.error(other, "unknown key" + _unit_hint(other))
             raise self.error(name, "missing required key")
         return default
 
@@ -179,8 +182,14 @@ class TableReader:
                 raise self.error(name, "unknown key" + _unit_hint(name))
 
 
-def _unit_hint(name: str) -> str:
+def _si_name(name: str) -> str | None:
+    """The SI spelling of a key written with a non-SI unit suffix, else None."""
     for suffix, si in _NON_SI_SUFFIXES.items():
         if name.endswith(suffix):
-            return f" (non-SI unit; this project uses SI: write {name[: -len(suffix)]}_{si})"
-    return ""
+            return f"{name[: -len(suffix)]}_{si}"
+    return None
+
+
+def _unit_hint(name: str) -> str:
+    si = _si_name(name)
+    return f" (non-SI unit; this project uses SI: write {si})" if si else ""

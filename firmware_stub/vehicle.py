@@ -135,7 +135,9 @@ def load_vehicle(path: str | Path) -> Vehicle:
     frame.done()
     thrusters = tuple(_read_thruster(t) for t in top.tables("thrusters"))
     if not thrusters:
-        raise top.error("thrusters", "at least one [[thrusters]] entry is needed")
+        raise top.error(
+            "thrusters", "this thruster layout cannot produce any force: add [[thrusters]] entries"
+        )
     name = top.string("name")
     top.string("description", "")
     top.done()
@@ -168,8 +170,6 @@ def load_vehicle(path: str | Path) -> Vehicle:
             f"mass matrix M_RB + M_A is not positive definite (smallest eigenvalue "
             f"{eigenvalues.min():.4g}); check inertia_kg_m2, products_of_inertia_kg_m2, r_G_m",
         )
-    if not np.any(np.abs(vehicle.L[:3]) > 1e-9):
-        raise ConfigError(path, "thrusters", "this thruster layout cannot produce any force")
     return vehicle
 
 

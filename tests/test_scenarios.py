@@ -1,0 +1,77 @@
+"""The thesis scenarios pass their own criteria; the summary document keeps its shape."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import THESIS_SCENARIOS, run_cli
+from uuv_hil.scenario.config import load_scenario
+from uuv_hil.scenario.runner import run_scenario
+
+SCENARIOS = sorted(THESIS_SCENARIOS.glob("*.toml"))
+SUMMARY_KEYS = {
+    "scenario",
+    "vehicle",
+    "fidelity",
+    "duration_s",
+    "dt_s",
+    "transport",
+    "passed",
+    "checks",
+    "final",
+    "initial_command",
+    "log",
+}
+
+
+def test_all_eleven_thesis_runs_ship() -> None:
+    names = {p.stem for p in SCENARIOS}
+    expected = {f"open_loop_case{i}" for i in range(1, 6)}
+    expected |= {f"pd_{o}_case{i}" for o in ("wrench", "thrusters") for i in (1, 2, 3)}
+    assert names == expected
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_thesis_scenario_passes_its_criteria(path: Path) -> None:
+    summary = run_scenario(load_scenario(path))
+    failed = [c for c in summary["checks"] if not c["ok"]]
+    assert summary["checks"], "a thesis scenario without criteria proves nothing"
+    assert summary["passed"], failed
+
+
+def test_pd_thrusters_case3_does_not_converge_in_the_unactuated_direction() -> None:
+    summary = run_scenario(load_scenario(THESIS_SCENARIOS / "pd_thrusters_case3.toml"))
+    x, y, *_, yaw = summary["final"]["eta"]
+    assert abs(yaw - 1.5707963) < 0.01 and abs(y - 3.0) < 0.01
+    assert abs(x - (-3.0)) > 1.0  # north error left along the body sway axis
+
+
+def test_summary_json_and_exit_codes(tmp_path: Path) -> None:
+    out = tmp_path / "summary.json"
+    result = run_cli("run", str(THESIS_SCENARIOS / "pd_wrench_case2.toml"), "--summary", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "PASS" in result.stdout and "pd_wrench_case2" in result.stdout
+    summary = json.loads(out.read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert len(summary["final"]["eta"]) == 6 and len(summary["final"]["nu"]) == 6
+    assert len(summary["initial_command"]["wrench"]) == 6
+    assert len(summary["initial_command"]["thrust_n"]) == 4
+    assert summary["initial_command"]["wrench"][0] == pytest.approx(1355.56, abs=0.01)
+    assert {"name", "ok", "value", "limit"} <= set(summary["checks"][0])
+
+
+def test_failing_criterion_exits_1(tmp_path: Path) -> None:
+    text = (THESIS_SCENARIOS / "pd_wrench_case1.toml").read_text()
+    text = text.replace(
+        'vehicle = "../../vehicles/', f'vehicle = "{THESIS_SCENARIOS.parent.parent}/vehicles/'
+    )
+    text += '\n[[checks]]\nname = "impossible"\nquantity = "final.eta.x"\nmin = 1.0\n'
+    path = tmp_path / "fails.toml"
+    path.write_text(text)
+    result = run_cli("run", str(path))
+    assert result.returncode == 1
+    assert "[FAIL] impossible" in result.stdout
