@@ -1,0 +1,130 @@
+"""Telemetry scheduling per link: ArduSub's stream groups, default rates and overrides.
+
+Groups and defaults from ArduSub/GCS_Mavlink.cpp (STREAM_* message lists and the
+SRn_* defaults); per-message overrides as GCS_MAVLINK::set_message_interval in
+libraries/GCS_MAVLink/GCS_Common.cpp. Time is simulated seconds, passed in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+# SRn_<group> parameter suffix -> (MAV_DATA_STREAM id, messages, default Hz).
+STREAM_GROUPS: dict[str, tuple[int, tuple[int, ...], float]] = {
+    "RAW_SENS": (
+        mavlink.MAV_DATA_STREAM_RAW_SENSORS,
+        (
+            mavlink.MAVLINK_MSG_ID_RAW_IMU,
+            mavlink.MAVLINK_MSG_ID_SCALED_IMU2,
+            mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE,
+            mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE2,
+        ),
+        2.0,
+    ),
+    "EXT_STAT": (
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS,
+        (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT),
+        2.0,
+    ),
+    "RC_CHAN": (
+        mavlink.MAV_DATA_STREAM_RC_CHANNELS,
+        (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, mavlink.MAVLINK_MSG_ID_RC_CHANNELS),
+        2.0,
+    ),
+    "POSITION": (
+        mavlink.MAV_DATA_STREAM_POSITION,
+        (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+        3.0,
+    ),
+    "EXTRA1": (
+        mavlink.MAV_DATA_STREAM_EXTRA1,
+        (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_AHRS2),
+        10.0,
+    ),
+    "EXTRA2": (mavlink.MAV_DATA_STREAM_EXTRA2, (mavlink.MAVLINK_MSG_ID_VFR_HUD,), 10.0),
+    "EXTRA3": (
+        mavlink.MAV_DATA_STREAM_EXTRA3,
+        (
+            mavlink.MAVLINK_MSG_ID_AHRS,
+            mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+            mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+        ),
+        3.0,
+    ),
+}
+
+HEARTBEAT_INTERVAL_S = 1.0
+
+# Links 0..N_STREAM_PARAM_SETS-1 keep their rates in SR0_..SR3_ parameters; later links use
+# the last set (ArduPilot has one SRn_ set per serial port).
+N_STREAM_PARAM_SETS = 4
+
+
+def stream_param(link_id: int, group: str) -> str:
+    """The SRn_<group> parameter that holds a link's rate for a group."""
+    return f"SR{min(link_id, N_STREAM_PARAM_SETS - 1)}_{group}"
+
+
+def groups_for_stream_id(stream_id: int) -> list[str]:
+    """Stream groups a REQUEST_DATA_STREAM req_stream_id addresses (ALL = every group)."""
+    if stream_id == mavlink.MAV_DATA_STREAM_ALL:
+        return list(STREAM_GROUPS)
+    return [name for name, (sid, _, _) in STREAM_GROUPS.items() if sid == stream_id]
+
+
+@dataclass
+class LinkStreams:
+    """Which messages are due on one link: group rates plus per-message intervals."""
+
+    group_rate_hz: Callable[[str], float]  # the link's SRn_<group> rate
+    # msg id -> interval s (None = stopped), set by MAV_CMD_SET_MESSAGE_INTERVAL.
+    overrides: dict[int, float | None] = field(default_factory=dict)
+    next_due_s: dict[int, float] = field(default_factory=dict)
+
+    def default_interval_s(self, msg_id: int) -> float | None:
+        """Interval from the group rates alone (None when the message is not streamed)."""
+        if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            return HEARTBEAT_INTERVAL_S
+        for name, (_, messages, _) in STREAM_GROUPS.items():
+            if msg_id in messages:
+                rate = self.group_rate_hz(name)
+                return 1.0 / rate if rate > 0 else None
+        return None
+
+    def interval_s(self, msg_id: int) -> float | None:
+        if msg_id in self.overrides:
+            return self.overrides[msg_id]
+        return self.default_interval_s(msg_id)
+
+    def set_interval(self, msg_id: int, interval_us: float) -> None:
+        """SET_MESSAGE_INTERVAL semantics: 0 = back to the default, -1 = stop, else us."""
+        if interval_us == 0:
+            self.overrides.pop(msg_id, None)
+        elif interval_us < 0:
+            self.overrides[msg_id] = None
+        else:
+            self.overrides[msg_id] = interval_us * 1e-6
+        self.next_due_s.pop(msg_id, None)
+
+    def scheduled_ids(self) -> set[int]:
+        ids = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, *self.overrides}
+        for _, messages, _ in STREAM_GROUPS.values():
+            ids.update(messages)
+        return ids
+
+    def due(self, now_s: float) -> list[int]:
+        """Message ids due at now_s; each keeps its phase unless it fell a period behind."""
+        due = []
+        for msg_id in sorted(self.scheduled_ids()):
+            interval = self.interval_s(msg_id)
+            if interval is None:
+                continue
+            next_s = self.next_due_s.get(msg_id, now_s)
+            if now_s + 1e-9 >= next_s:
+                due.append(msg_id)
+                next_s += interval
+                self.next_due_s[msg_id] = next_s if next_s > now_s else now_s + interval
+        return due

@@ -1,0 +1,411 @@
+"""MAVLink telemetry messages built from one snapshot of the simulated vehicle.
+
+Field contents as ArduSub's senders in libraries/GCS_MAVLink/GCS_Common.cpp and
+ArduSub/GCS_Mavlink.cpp (send_scaled_pressure2 for the Bar30, send_vfr_hud with depth as
+negative altitude, send_servo_output_raw port 0, send_rc_channels); HIL_STATE_QUATERNION
+is ground truth. Pure functions: no clock, no randomness (the snapshot carries the noise).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from uuv_hil.ardusub.modes import Mode, base_mode, system_status
+from uuv_hil.model.kinematics import rotation_from_quaternion
+from uuv_hil.model.plant import VehicleState
+
+# ArduSub 4.7.0-dev: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_DEV
+FLIGHT_SW_VERSION = (4 << 24) | (7 << 16) | (0 << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+)
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+)
+TEMPERATURE_CDEG = 1500  # 15 degC water
+MAG_FIELD_NED_MGAUSS = np.array([200.0, 0.0, 400.0])
+
+
+@dataclass(frozen=True)
+class Battery:
+    voltage_v: float
+    current_a: float
+    consumed_mah: float
+    remaining_pct: int
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Everything telemetry reports at one instant (sensor noise already drawn)."""
+
+    time_s: float
+    state: VehicleState
+    mode: Mode
+    armed: bool
+    failsafe: bool
+    pwm: np.ndarray
+    channels: np.ndarray
+    pilot_gain: float
+    depth_m: float  # ArduSub's estimate from the Bar30, positive down
+    bar30_pa: float
+    internal_baro_pa: float
+    imu: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]  # (accel, gyro) x2
+    lat_lon_deg: tuple[float, float]
+    surface_alt_m: float
+    has_position: bool
+    battery: Battery
+    comm_errors: int
+    comm_frames: int
+
+    @property
+    def boot_ms(self) -> int:
+        return int(self.time_s * 1000) & 0xFFFFFFFF
+
+    @property
+    def usec(self) -> int:
+        return int(self.time_s * 1e6)
+
+    @property
+    def euler(self) -> np.ndarray:
+        e = self.state.eta[3:6].copy()
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        return e
+
+    @property
+    def velocity_ned(self) -> np.ndarray:
+        return rotation_from_quaternion(self.state.quaternion) @ self.state.nu[:3]
+
+    @property
+    def heading_deg(self) -> float:
+        return math.degrees(self.euler[2]) % 360.0
+
+
+def _i16(value: float) -> int:
+    return int(np.clip(round(value), -32768, 32767))
+
+
+def heartbeat(s: Snapshot) -> list:
+    return [
+        mavlink.MAVLink_heartbeat_message(
+            type=mavlink.MAV_TYPE_SUBMARINE,
+            autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode=base_mode(s.mode, s.armed),
+            custom_mode=int(s.mode),
+            system_status=system_status(s.armed, s.failsafe),
+            mavlink_version=3,
+        )
+    ]
+
+
+def sys_status(s: Snapshot) -> list:
+    total = s.comm_errors + s.comm_frames
+    drop = int(10000 * s.comm_errors / total) if total else 0
+    return [
+        mavlink.MAVLink_sys_status_message(
+            onboard_control_sensors_present=SENSORS,
+            onboard_control_sensors_enabled=SENSORS,
+            onboard_control_sensors_health=SENSORS,
+            load=100,
+            voltage_battery=int(s.battery.voltage_v * 1000),
+            current_battery=int(s.battery.current_a * 100),
+            battery_remaining=s.battery.remaining_pct,
+            drop_rate_comm=drop,
+            errors_comm=min(s.comm_errors, 65535),
+            errors_count1=0,
+            errors_count2=0,
+            errors_count3=0,
+            errors_count4=0,
+        )
+    ]
+
+
+def _mag(s: Snapshot) -> np.ndarray:
+    return rotation_from_quaternion(s.state.quaternion).T @ MAG_FIELD_NED_MGAUSS
+
+
+def _imu_fields(accel: np.ndarray, gyro: np.ndarray, mag: np.ndarray) -> dict[str, int]:
+    mg = accel / 9.80665 * 1000.0
+    mrad = gyro * 1000.0
+    fields = {}
+    for i, axis in enumerate("xyz"):
+        fields[f"{axis}acc"] = _i16(mg[i])
+        fields[f"{axis}gyro"] = _i16(mrad[i])
+        fields[f"{axis}mag"] = _i16(mag[i])
+    return fields
+
+
+def raw_imu(s: Snapshot) -> list:
+    fields = _imu_fields(*s.imu[0], _mag(s))
+    return [
+        mavlink.MAVLink_raw_imu_message(
+            time_usec=s.usec, **fields, id=0, temperature=TEMPERATURE_CDEG
+        )
+    ]
+
+
+def scaled_imu2(s: Snapshot) -> list:
+    fields = _imu_fields(*s.imu[1], _mag(s))
+    return [
+        mavlink.MAVLink_scaled_imu2_message(
+            time_boot_ms=s.boot_ms, **fields, temperature=TEMPERATURE_CDEG
+        )
+    ]
+
+
+def _pressure(message: type, s: Snapshot, pressure_pa: float, temperature_cdeg: int) -> list:
+    return [
+        message(
+            time_boot_ms=s.boot_ms,
+            press_abs=pressure_pa / 100.0,
+            press_diff=0.0,
+            temperature=temperature_cdeg,
+            temperature_press_diff=0,
+        )
+    ]
+
+
+def scaled_pressure(s: Snapshot) -> list:
+    """Baro instance 0: the flight controller's own sensor inside the dry enclosure."""
+    return _pressure(mavlink.MAVLink_scaled_pressure_message, s, s.internal_baro_pa, 2500)
+
+
+def scaled_pressure2(s: Snapshot) -> list:
+    """Baro instance 1: the Bar30 in the water (ArduSub's depth sensor)."""
+    return _pressure(mavlink.MAVLink_scaled_pressure2_message, s, s.bar30_pa, TEMPERATURE_CDEG)
+
+
+def servo_output_raw(s: Snapshot) -> list:
+    pwm = [int(p) for p in s.pwm[:16]] + [0] * (16 - min(len(s.pwm), 16))
+    servos = {f"servo{i + 1}_raw": pwm[i] for i in range(16)}
+    return [
+        mavlink.MAVLink_servo_output_raw_message(time_usec=s.usec & 0xFFFFFFFF, port=0, **servos)
+    ]
+
+
+def rc_channels(s: Snapshot) -> list:
+    chans = {f"chan{i + 1}_raw": int(s.channels[i]) for i in range(18)}
+    return [
+        mavlink.MAVLink_rc_channels_message(time_boot_ms=s.boot_ms, chancount=18, **chans, rssi=255)
+    ]
+
+
+def named_value_float(s: Snapshot) -> list:
+    return [
+        mavlink.MAVLink_named_value_float_message(
+            time_boot_ms=s.boot_ms, name=b"PilotGain", value=s.pilot_gain
+        )
+    ]
+
+
+def global_position_int(s: Snapshot) -> list:
+    lat, lon = s.lat_lon_deg
+    v = s.velocity_ned * 100.0 if s.has_position else np.zeros(3)
+    return [
+        mavlink.MAVLink_global_position_int_message(
+            time_boot_ms=s.boot_ms,
+            lat=round(lat * 1e7),
+            lon=round(lon * 1e7),
+            alt=round((s.surface_alt_m - s.depth_m) * 1000),
+            relative_alt=round(-s.depth_m * 1000),
+            vx=_i16(v[0]),
+            vy=_i16(v[1]),
+            vz=_i16(v[2]),
+            hdg=round(s.heading_deg * 100) % 36000,
+        )
+    ]
+
+
+def local_position_ned(s: Snapshot) -> list:
+    if not s.has_position:
+        return []
+    x, y, z = s.state.eta[:3]
+    v = s.velocity_ned
+    return [
+        mavlink.MAVLink_local_position_ned_message(
+            time_boot_ms=s.boot_ms, x=x, y=y, z=z, vx=v[0], vy=v[1], vz=v[2]
+        )
+    ]
+
+
+def system_time(s: Snapshot) -> list:
+    # No GPS, so no UTC: ArduPilot sends time_unix_usec = 0 until it has one.
+    return [mavlink.MAVLink_system_time_message(time_unix_usec=0, time_boot_ms=s.boot_ms)]
+
+
+def ahrs(s: Snapshot) -> list:
+    return [
+        mavlink.MAVLink_ahrs_message(
+            omegaIx=0.0,
+            omegaIy=0.0,
+            omegaIz=0.0,
+            accel_weight=0.0,
+            renorm_val=0.0,
+            error_rp=0.0,
+            error_yaw=0.0,
+        )
+    ]
+
+
+def battery_status(s: Snapshot) -> list:
+    b = s.battery
+    return [
+        mavlink.MAVLink_battery_status_message(
+            id=0,
+            battery_function=mavlink.MAV_BATTERY_FUNCTION_ALL,
+            type=mavlink.MAV_BATTERY_TYPE_LION,
+            temperature=32767,
+            voltages=[int(b.voltage_v * 1000)] + [65535] * 9,
+            current_battery=int(b.current_a * 100),
+            current_consumed=int(b.consumed_mah),
+            energy_consumed=-1,
+            battery_remaining=b.remaining_pct,
+        )
+    ]
+
+
+def attitude(s: Snapshot) -> list:
+    roll, pitch, yaw = s.euler
+    p, q, r = s.state.nu[3:]
+    return [
+        mavlink.MAVLink_attitude_message(
+            time_boot_ms=s.boot_ms,
+            roll=roll,
+            pitch=pitch,
+            yaw=yaw,
+            rollspeed=p,
+            pitchspeed=q,
+            yawspeed=r,
+        )
+    ]
+
+
+def ahrs2(s: Snapshot) -> list:
+    roll, pitch, yaw = s.euler
+    lat, lon = s.lat_lon_deg
+    return [
+        mavlink.MAVLink_ahrs2_message(
+            roll=roll,
+            pitch=pitch,
+            yaw=yaw,
+            altitude=s.surface_alt_m - s.depth_m,
+            lat=round(lat * 1e7),
+            lng=round(lon * 1e7),
+        )
+    ]
+
+
+def vfr_hud(s: Snapshot) -> list:
+    v = s.velocity_ned
+    throttle = round(abs(s.channels[2] - 1500) / 4.0)
+    return [
+        mavlink.MAVLink_vfr_hud_message(
+            airspeed=0.0,
+            groundspeed=float(np.hypot(v[0], v[1])) if s.has_position else 0.0,
+            heading=int(s.heading_deg) % 360,
+            throttle=min(throttle, 100),
+            alt=-s.depth_m,
+            climb=-float(v[2]),
+        )
+    ]
+
+
+def attitude_quaternion(s: Snapshot) -> list:
+    q = s.state.quaternion
+    p, qr, r = s.state.nu[3:]
+    return [
+        mavlink.MAVLink_attitude_quaternion_message(
+            time_boot_ms=s.boot_ms,
+            q1=q[0],
+            q2=q[1],
+            q3=q[2],
+            q4=q[3],
+            rollspeed=p,
+            pitchspeed=qr,
+            yawspeed=r,
+            repr_offset_q=[0.0, 0.0, 0.0, 0.0],
+        )
+    ]
+
+
+def hil_state_quaternion(s: Snapshot) -> list:
+    """Ground truth: position from the plant, not from the (GPS-free) estimate."""
+    st = s.state
+    accel_mg = st.nu_dot[:3] / 9.80665 * 1000.0
+    v = s.velocity_ned * 100.0
+    lat, lon = s.lat_lon_deg
+    return [
+        mavlink.MAVLink_hil_state_quaternion_message(
+            time_usec=s.usec,
+            attitude_quaternion=[float(c) for c in st.quaternion],
+            rollspeed=st.nu[3],
+            pitchspeed=st.nu[4],
+            yawspeed=st.nu[5],
+            lat=round(lat * 1e7),
+            lon=round(lon * 1e7),
+            alt=round((s.surface_alt_m - st.eta[2]) * 1000),
+            vx=_i16(v[0]),
+            vy=_i16(v[1]),
+            vz=_i16(v[2]),
+            ind_airspeed=0,
+            true_airspeed=0,
+            xacc=_i16(accel_mg[0]),
+            yacc=_i16(accel_mg[1]),
+            zacc=_i16(accel_mg[2]),
+        )
+    ]
+
+
+def autopilot_version(s: Snapshot) -> list:
+    return [
+        mavlink.MAVLink_autopilot_version_message(
+            capabilities=CAPABILITIES,
+            flight_sw_version=FLIGHT_SW_VERSION,
+            middleware_sw_version=0,
+            os_sw_version=0,
+            board_version=0,
+            flight_custom_version=[0] * 8,
+            middleware_custom_version=[0] * 8,
+            os_custom_version=[0] * 8,
+            vendor_id=0,
+            product_id=0,
+            uid=0,
+        )
+    ]
+
+
+BUILDERS: dict[int, Callable[[Snapshot], list]] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
+    mavlink.MAVLINK_MSG_ID_RAW_IMU: raw_imu,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU2: scaled_imu2,
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: scaled_pressure,
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE2: scaled_pressure2,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: servo_output_raw,
+    mavlink.MAVLINK_MSG_ID_RC_CHANNELS: rc_channels,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: named_value_float,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
+    mavlink.MAVLINK_MSG_ID_AHRS: ahrs,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: attitude,
+    mavlink.MAVLINK_MSG_ID_AHRS2: ahrs2,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: attitude_quaternion,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: hil_state_quaternion,
+    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
+}

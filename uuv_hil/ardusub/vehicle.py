@@ -1,0 +1,538 @@
+"""`ArduSubVehicle`: the simulated vehicle as ArduSub shows it on MAVLink, transport-free.
+
+The caller owns time: `receive(msg, link_id, now_s)` handles one incoming message and
+`update(now_s)` advances the plant to now_s (control at about ArduSub's 400 Hz, whole
+physics steps) and returns the telemetry due. Both return (link_id, message) pairs, where
+link None means every link. Behaviour follows ArduSub/GCS_Mavlink.cpp, ArduSub/mode*.cpp,
+ArduSub/failsafe.cpp, ArduSub/joystick.cpp and libraries/GCS_MAVLink/GCS_Common.cpp.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.vehicle import Vehicle
+from uuv_hil.ardusub import telemetry
+from uuv_hil.ardusub.control import AttitudeHold, DepthHold
+from uuv_hil.ardusub.failsafe import FailsafeAction, Failsafes
+from uuv_hil.ardusub.mixer import PWM_NEUTRAL_US, THROTTLE, Mixer, demand_to_pwm
+from uuv_hil.ardusub.modes import BOOT_MODE, Mode, mode_refusal
+from uuv_hil.ardusub.params import (
+    SERVO_FUNCTION_RCIN1,
+    SERVO_FUNCTION_RCIN16,
+    Parameters,
+    ParamRefusedError,
+    param_specs,
+)
+from uuv_hil.ardusub.pilot_input import PilotInput
+from uuv_hil.ardusub.sensors import SURFACE_PRESSURE_PA, Home, Sensors
+from uuv_hil.ardusub.streams import LinkStreams, groups_for_stream_id, stream_param
+from uuv_hil.model.kinematics import euler_from_quaternion, rotation_from_quaternion
+from uuv_hil.model.plant import Plant
+
+Message = mavlink.MAVLink_message
+Outgoing = list[tuple[int | None, Message]]
+
+SYSID, COMPID = 1, 1
+CONTROL_RATE_HZ = 400.0
+FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196
+AHRS_SETTLE_S = 1.0  # PreArm refuses until the attitude estimate has settled after boot
+ATTITUDE_TARGET_HOLD_S = 5.0  # SET_ATTITUDE_TARGET overrides the pilot this long
+HIL_CONTROLS_TIMEOUT_S = 0.5  # HIL_ACTUATOR_CONTROLS drive the thrusters this long
+BATTERY_FULL_V, BATTERY_IDLE_A, BATTERY_THRUSTER_A = 16.4, 0.8, 12.0
+MAX_STATUSTEXT = 50
+
+
+@dataclass
+class _HilControls:
+    thrust_n: np.ndarray
+    received_s: float
+
+
+class ArduSubVehicle:
+    """A `Plant` behind ArduSub's MAVLink interface: modes, arming, pilot input, streams."""
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        *,
+        seed: int = 0,
+        home: Home | None = None,
+        dt_s: float = 1e-3,
+        has_position: bool = False,
+        water_specific_gravity: float = 1.0,
+        plant: Plant | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.plant = plant or Plant(vehicle, dt_s=dt_s)
+        self.params = Parameters(param_specs(vehicle))
+        self.mixer = Mixer(vehicle)
+        self.sensors = Sensors(seed, home or Home(), water_specific_gravity)
+        self.has_position = has_position
+        self.pilot = PilotInput.neutral()
+        self.failsafes = Failsafes()
+        self.attitude_hold = AttitudeHold()
+        self.depth_hold = DepthHold()
+        self.mode = BOOT_MODE
+        self.armed = False
+        self.pwm = np.full(vehicle.n_thrusters, PWM_NEUTRAL_US)
+        self.links: dict[int, LinkStreams] = {}
+        self.comm_errors = 0
+        self.comm_frames = 0
+        self.consumed_mah = 0.0
+        self._pilot_gain = self.params["JS_GAIN_DEFAULT"]
+        self._attitude_target_until_s = -math.inf
+        self._hil: _HilControls | None = None
+        self._control_every = max(1, round(1.0 / (CONTROL_RATE_HZ * self.plant.dt_s)))
+        self._pending: Outgoing = []
+
+    # ----------------------------------------------------------------- public API
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time the plant has reached."""
+        return self.plant.time_s
+
+    def add_link(self, link_id: int) -> None:
+        """Start streaming on a link (links are also added on their first message)."""
+        if link_id not in self.links:
+            self.links[link_id] = LinkStreams(
+                group_rate_hz=lambda group, link=link_id: self.params[stream_param(link, group)]
+            )
+
+    def receive(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        """Handle one message from a link; returns the replies (ACKs, PARAM_VALUE, ...)."""
+        self.add_link(link_id)
+        kind = msg.get_type()
+        if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
+            self.comm_errors += 1
+            return []
+        self.comm_frames += 1
+        if not _addressed_to_us(msg):
+            return []
+        handler = self._HANDLERS.get(kind)
+        replies = handler(self, msg, link_id, now_s) if handler else []
+        return self._take_pending() + replies
+
+    def update(self, now_s: float) -> Outgoing:
+        """Advance the plant to now_s, run onboard loops and failsafes; telemetry that is due."""
+        target_steps = round(now_s / self.plant.dt_s)
+        while self.plant.steps < target_steps:
+            if self.plant.steps % self._control_every == 0:
+                self._control_tick(self.plant.time_s, self._control_every * self.plant.dt_s)
+            self.plant.step()
+        out = self._take_pending()
+        snapshot: telemetry.Snapshot | None = None
+        built: dict[int, list[Message]] = {}
+        for link_id, streams in self.links.items():
+            for msg_id in streams.due(now_s):
+                if msg_id not in built:
+                    snapshot = snapshot or self.snapshot(now_s)
+                    built[msg_id] = telemetry.BUILDERS[msg_id](snapshot)
+                out += [(link_id, m) for m in built[msg_id]]
+        return out
+
+    def snapshot(self, now_s: float) -> telemetry.Snapshot:
+        """What telemetry reports now (draws one set of sensor noise)."""
+        state = self.plant.state()
+        bar30 = self.sensors.bar30_pressure_pa(state.depth_m)
+        imu = tuple(self.sensors.imu(state.quaternion, state.nu, state.nu_dot) for _ in range(2))
+        north, east = state.eta[:2] if self.has_position else (0.0, 0.0)
+        return telemetry.Snapshot(
+            time_s=now_s,
+            state=state,
+            mode=self.mode,
+            armed=self.armed,
+            failsafe=self.failsafes.active,
+            pwm=self.pwm.copy(),
+            channels=self.pilot.channels.copy(),
+            pilot_gain=self._pilot_gain,
+            depth_m=-Sensors.depth_from_pressure(bar30, self.params["BARO_SPEC_GRAV"]),
+            bar30_pa=bar30,
+            internal_baro_pa=SURFACE_PRESSURE_PA + self.sensors.rng.normal(0.0, 5.0),
+            imu=imu,
+            lat_lon_deg=self.sensors.lat_lon_deg(north, east),
+            surface_alt_m=self.sensors.home.surface_alt_m,
+            has_position=self.has_position,
+            battery=self._battery(),
+            comm_errors=self.comm_errors,
+            comm_frames=self.comm_frames,
+        )
+
+    def statustext(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT for every link (sent with the next receive/update result)."""
+        msg = mavlink.MAVLink_statustext_message(
+            severity=severity, text=text[:MAX_STATUSTEXT].encode(), id=0, chunk_seq=0
+        )
+        self._pending.append((None, msg))
+
+    # ----------------------------------------------------------------- arming, modes
+
+    def arm(self, now_s: float, force: bool = False) -> bool:
+        """Arm unless a PreArm check fails (the failure goes out as STATUSTEXT)."""
+        if self.armed:
+            return True
+        if not force and self.params["ARMING_CHECK"]:
+            failure = self._prearm_failure(now_s)
+            if failure:
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"PreArm: {failure}")
+                return False
+        self.armed = True
+        self._reset_controllers()
+        self.statustext(mavlink.MAV_SEVERITY_INFO, "Arming motors")
+        return True
+
+    def disarm(self) -> None:
+        if self.armed:
+            self.armed = False
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "Disarming motors")
+        self._set_neutral_outputs()
+
+    def set_mode(self, number: int) -> bool:
+        """Sub::set_mode: refuse modes the vehicle cannot fly (STATUSTEXT says why)."""
+        refusal = mode_refusal(number, self.has_position, has_depth=True)
+        if refusal:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode change failed: {refusal}")
+            return False
+        if Mode(number) != self.mode:
+            self.mode = Mode(number)
+            self._reset_controllers()
+        return True
+
+    def _prearm_failure(self, now_s: float) -> str | None:
+        if now_s < AHRS_SETTLE_S:
+            return "AHRS not healthy"
+        if self.params["MOT_PWM_MIN"] >= self.params["MOT_PWM_MAX"]:
+            return "Check MOT_PWM_MIN/MAX"
+        return None
+
+    # ----------------------------------------------------------------- onboard loops
+
+    def _attitude(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Attitude (rad), body rates, Bar30 depth estimate (m, down), down rate (m/s)."""
+        x = self.plant.x
+        q = x[3:7]
+        depth = -Sensors.depth_from_pressure(
+            self.sensors.bar30_pressure_pa(float(x[2])), self.params["BARO_SPEC_GRAV"]
+        )
+        down_rate = float((rotation_from_quaternion(q) @ x[7:10])[2])
+        return euler_from_quaternion(q), x[10:13], depth, down_rate
+
+    def _reset_controllers(self) -> None:
+        attitude, _, depth, _ = self._attitude()
+        self.attitude_hold.reset(attitude)
+        self.depth_hold.reset(depth)
+
+    def _control_tick(self, now_s: float, dt: float) -> None:
+        self._check_failsafes(now_s)
+        if not self.armed:
+            self._set_neutral_outputs()
+            return
+        if self._hil and now_s - self._hil.received_s <= HIL_CONTROLS_TIMEOUT_S:
+            thrust = self._hil.thrust_n
+            self.pwm = self.vehicle.thrust_curve.pwm(thrust)
+        else:
+            self.pwm = self._pilot_pwm(now_s, dt)
+            thrust = self.vehicle.thrust_curve.thrust(self.pwm)
+        self.plant.command_thrust(thrust)
+        self.consumed_mah += self._current_a() * dt / 3.6
+
+    def _pilot_pwm(self, now_s: float, dt: float) -> np.ndarray:
+        axes = self.pilot.axes(manual=self.mode == Mode.MANUAL)
+        if self.mode != Mode.MANUAL:
+            attitude, rates, depth, down_rate = self._attitude()
+            pilot_rate = self.attitude_hold.pilot_rates(axes[:3], self.params)
+            if now_s < self._attitude_target_until_s:
+                pilot_rate = np.zeros(3)
+            axes[:3] = self.attitude_hold.update(dt, pilot_rate, attitude, rates, self.params)
+            if self.mode == Mode.ALT_HOLD:
+                axes[THROTTLE] = self.depth_hold.update(
+                    dt, axes[THROTTLE], depth, down_rate, self.params
+                )
+        demands = self.mixer.demands(axes, self.params["MOT_FV_CPLNG_K"])
+        pwm = demand_to_pwm(demands, self.params["MOT_PWM_MIN"], self.params["MOT_PWM_MAX"])
+        for i in range(len(pwm)):
+            function = self.params[f"SERVO{i + 1}_FUNCTION"]
+            if SERVO_FUNCTION_RCIN1 <= function <= SERVO_FUNCTION_RCIN16:
+                channel = self.pilot.channels[int(function) - SERVO_FUNCTION_RCIN1]
+                pwm[i] = np.clip(channel, self.params["MOT_PWM_MIN"], self.params["MOT_PWM_MAX"])
+            elif function == 0:
+                pwm[i] = PWM_NEUTRAL_US
+        return pwm
+
+    def _set_neutral_outputs(self) -> None:
+        self.pwm = np.full(self.vehicle.n_thrusters, PWM_NEUTRAL_US)
+        self.plant.command_thrust(np.zeros(self.vehicle.n_thrusters))
+
+    def _check_failsafes(self, now_s: float) -> None:
+        actions = [
+            self.failsafes.check_pilot_input(
+                now_s,
+                self.pilot.last_input_s,
+                int(self.params["FS_PILOT_INPUT"]),
+                self.params["FS_PILOT_TIMEOUT"],
+            ),
+            self.failsafes.check_gcs(
+                now_s,
+                int(self.params["FS_GCS_ENABLE"]),
+                self.params["FS_GCS_TIMEOUT"],
+                int(self.params["SYSID_MYGCS"]),
+                self.armed,
+            ),
+        ]
+        for action in actions:
+            if action:
+                self._apply_failsafe(action)
+
+    def _apply_failsafe(self, action: FailsafeAction) -> None:
+        self.statustext(mavlink.MAV_SEVERITY_CRITICAL, action.text)
+        if action.neutral_controls:
+            self.pilot.set_neutral_controls()
+        if action.disarm:
+            self.disarm()
+
+    # ----------------------------------------------------------------- helpers
+
+    def _current_a(self) -> float:
+        demand = np.abs(self.pwm - PWM_NEUTRAL_US) / 400.0
+        return BATTERY_IDLE_A + BATTERY_THRUSTER_A * float(np.sum(demand**1.5))
+
+    def _battery(self) -> telemetry.Battery:
+        capacity = self.params["BATT_CAPACITY"]
+        used = min(self.consumed_mah / capacity, 1.0) if capacity > 0 else 0.0
+        current = self._current_a()
+        return telemetry.Battery(
+            voltage_v=BATTERY_FULL_V - 2.4 * used - 0.01 * current,
+            current_a=current,
+            consumed_mah=self.consumed_mah,
+            remaining_pct=round(100 * (1.0 - used)),
+        )
+
+    def _take_pending(self) -> Outgoing:
+        pending, self._pending = self._pending, []
+        return pending
+
+    def _from_gcs(self, msg: Message) -> bool:
+        return msg.get_srcSystem() == int(self.params["SYSID_MYGCS"])
+
+    def _ack(self, msg: Message, result: int) -> Message:
+        return mavlink.MAVLink_command_ack_message(
+            command=msg.command,
+            result=result,
+            progress=0,
+            result_param2=0,
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+        )
+
+    def _param_value(self, name: str) -> Message:
+        return mavlink.MAVLink_param_value_message(
+            param_id=name.encode(),
+            param_value=self.params[name],
+            param_type=self.params.specs[name].mav_type,
+            param_count=len(self.params.names),
+            param_index=self.params.index(name),
+        )
+
+    # ----------------------------------------------------------------- handlers
+
+    def _on_heartbeat(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if self._from_gcs(msg):
+            self.failsafes.last_gcs_heartbeat_s = now_s
+        return []
+
+    def _on_rc_override(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if self._from_gcs(msg):
+            self.pilot.apply_rc_override(
+                [getattr(msg, f"chan{i}_raw") for i in range(1, 19)], now_s
+            )
+        return []
+
+    def _on_manual_control(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if not self._from_gcs(msg) or msg.target != SYSID:
+            return []
+        actions = self.pilot.apply_manual_control(
+            msg.x, msg.y, msg.z, msg.r, msg.buttons, self._pilot_gain, now_s
+        )
+        for action in actions:
+            if action == "arm":
+                self.arm(now_s)
+            elif action == "disarm":
+                self.disarm()
+            else:
+                self.set_mode(int(action))
+        return []
+
+    def _on_set_mode(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.set_mode(msg.custom_mode)
+        return []
+
+    def _on_command(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        handler = self._COMMANDS.get(msg.command)
+        if handler is None:
+            return [(link_id, self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED))]
+        result, extra = handler(self, msg, link_id, now_s)
+        return [*self._take_pending(), (link_id, self._ack(msg, result)), *extra]
+
+    def _cmd_arm_disarm(self, msg: Message, link_id: int, now_s: float) -> tuple[int, Outgoing]:
+        if msg.param1 == 1:
+            ok = self.arm(now_s, force=msg.param2 == FORCE_ARM_MAGIC)
+            return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED), []
+        if msg.param1 == 0:
+            self.disarm()
+            return mavlink.MAV_RESULT_ACCEPTED, []
+        return mavlink.MAV_RESULT_DENIED, []
+
+    def _cmd_do_set_mode(self, msg: Message, link_id: int, now_s: float) -> tuple[int, Outgoing]:
+        if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return mavlink.MAV_RESULT_DENIED, []
+        ok = self.set_mode(int(msg.param2))
+        return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED), []
+
+    def _cmd_set_message_interval(
+        self, msg: Message, link_id: int, now_s: float
+    ) -> tuple[int, Outgoing]:
+        msg_id = int(msg.param1)
+        if msg_id not in telemetry.BUILDERS or msg.param3 != 0:
+            return mavlink.MAV_RESULT_DENIED, []
+        self.links[link_id].set_interval(msg_id, msg.param2)
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_get_message_interval(
+        self, msg: Message, link_id: int, now_s: float
+    ) -> tuple[int, Outgoing]:
+        msg_id = int(msg.param1)
+        if msg_id not in telemetry.BUILDERS:
+            return mavlink.MAV_RESULT_DENIED, []
+        interval = self.links[link_id].interval_s(msg_id)
+        interval_us = -1 if interval is None else int(interval * 1e6)
+        reply = mavlink.MAVLink_message_interval_message(message_id=msg_id, interval_us=interval_us)
+        return mavlink.MAV_RESULT_ACCEPTED, [(link_id, reply)]
+
+    def _cmd_request_message(
+        self, msg: Message, link_id: int, now_s: float
+    ) -> tuple[int, Outgoing]:
+        msg_id = int(msg.param1)
+        if msg.command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            msg_id = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+        if msg_id not in telemetry.BUILDERS:
+            return mavlink.MAV_RESULT_DENIED, []
+        built = telemetry.BUILDERS[msg_id](self.snapshot(now_s))
+        return mavlink.MAV_RESULT_ACCEPTED, [(link_id, m) for m in built]
+
+    def _on_timesync(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if msg.tc1 != 0:
+            return []
+        return [(link_id, mavlink.MAVLink_timesync_message(tc1=int(now_s * 1e9), ts1=msg.ts1))]
+
+    def _on_request_data_stream(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if msg.start_stop not in (0, 1):
+            return []
+        rate = msg.req_message_rate if msg.start_stop == 1 else 0
+        for group in groups_for_stream_id(msg.req_stream_id):
+            self.params.set_internal(stream_param(link_id, group), rate)
+        return []
+
+    def _on_param_request_list(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        return [(link_id, self._param_value(name)) for name in self.params.names]
+
+    def _on_param_request_read(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if 0 <= msg.param_index < len(self.params.names):
+            name = self.params.names[msg.param_index]
+        else:
+            name = _param_name(msg.param_id)
+        return [(link_id, self._param_value(name))] if name in self.params else []
+
+    def _on_param_set(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        name = _param_name(msg.param_id)
+        if name not in self.params:
+            return []
+        try:
+            self.params.set(name, msg.param_value)
+        except ParamRefusedError as exc:
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param write denied: {exc}")
+            return [*self._take_pending(), (link_id, self._param_value(name))]
+        if name == "JS_GAIN_DEFAULT":
+            self._pilot_gain = self.params[name]
+        return [(None, self._param_value(name))]
+
+    def _on_mission_request_list(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        count = mavlink.MAVLink_mission_count_message(
+            target_system=msg.get_srcSystem(),
+            target_component=msg.get_srcComponent(),
+            count=0,
+            mission_type=msg.mission_type,
+        )
+        return [(link_id, count)]
+
+    def _on_hil_actuator_controls(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        if not self.armed:
+            return []
+        n = self.vehicle.n_thrusters
+        controls = np.clip(np.asarray(msg.controls[:n], dtype=float), -1.0, 1.0)
+        limits = np.where(controls >= 0, self.vehicle.max_forward_n, self.vehicle.max_reverse_n)
+        self._hil = _HilControls(thrust_n=controls * limits, received_s=now_s)
+        self.pilot.last_input_s = now_s
+        return []
+
+    def _on_set_position_target_global_int(
+        self, msg: Message, link_id: int, now_s: float
+    ) -> Outgoing:
+        if (
+            self.mode == Mode.ALT_HOLD
+            and not msg.type_mask & mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        ):
+            self.depth_hold.target_depth_m = -float(msg.alt)
+        return []
+
+    def _on_set_attitude_target(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
+        ignore = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+        if self.mode == Mode.ALT_HOLD and not msg.type_mask & ignore:
+            self.attitude_hold.target_rad = euler_from_quaternion(np.asarray(msg.q, dtype=float))
+            self._attitude_target_until_s = now_s + ATTITUDE_TARGET_HOLD_S
+        return []
+
+    _HANDLERS: ClassVar[dict] = {
+        "HEARTBEAT": _on_heartbeat,
+        "RC_CHANNELS_OVERRIDE": _on_rc_override,
+        "MANUAL_CONTROL": _on_manual_control,
+        "SET_MODE": _on_set_mode,
+        "COMMAND_LONG": _on_command,
+        "COMMAND_INT": _on_command,
+        "TIMESYNC": _on_timesync,
+        "REQUEST_DATA_STREAM": _on_request_data_stream,
+        "PARAM_REQUEST_LIST": _on_param_request_list,
+        "PARAM_REQUEST_READ": _on_param_request_read,
+        "PARAM_SET": _on_param_set,
+        "MISSION_REQUEST_LIST": _on_mission_request_list,
+        "HIL_ACTUATOR_CONTROLS": _on_hil_actuator_controls,
+        "SET_POSITION_TARGET_GLOBAL_INT": _on_set_position_target_global_int,
+        "SET_ATTITUDE_TARGET": _on_set_attitude_target,
+    }
+    _COMMANDS: ClassVar[dict] = {
+        mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm_disarm,
+        mavlink.MAV_CMD_DO_SET_MODE: _cmd_do_set_mode,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: _cmd_set_message_interval,
+        mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: _cmd_get_message_interval,
+        mavlink.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_request_message,
+    }
+
+
+def _param_name(param_id: str | bytes) -> str:
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode(errors="replace")
+    return param_id.rstrip("\x00")
+
+
+def _addressed_to_us(msg: Message) -> bool:
+    """MAVLink routing: a targeted message is ours when it names system 1 (or broadcast)."""
+    target_system = getattr(msg, "target_system", 0)
+    target_component = getattr(msg, "target_component", 0)
+    return target_system in (0, SYSID) and target_component in (0, COMPID)
