@@ -40,8 +40,17 @@ class ThrusterBank:
             )
         self.commanded_n = thrust_n
 
+    @property
+    def time_constant_s(self) -> float:
+        """The lag in effect: the vehicle's, or 0 when ideal."""
+        return 0.0 if self.ideal else self.vehicle.thruster_time_constant_s
+
+    @property
+    def lag_free(self) -> bool:
+        """Actual forces equal the command after every step: thrust changes only with commands."""
+        return self.time_constant_s <= 0.0
+
     def advance(self, dt: float) -> np.ndarray:
         """Actual forces after dt of lag (N)."""
-        T = 0.0 if self.ideal else self.vehicle.thruster_time_constant_s
-        self.actual_n = thruster_lag(self.actual_n, self.commanded_n, dt, T)
+        self.actual_n = thruster_lag(self.actual_n, self.commanded_n, dt, self.time_constant_s)
         return self.actual_n

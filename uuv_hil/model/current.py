@@ -32,9 +32,14 @@ class OceanCurrent:
         self._varying = np.zeros(3)
         self.velocity_ned = self._mean.copy()
 
+    @property
+    def constant(self) -> bool:
+        """No Gauss-Markov part: `advance` leaves the velocity as it is."""
+        return not self.model.sigma_m_s > 0.0
+
     def advance(self, dt: float) -> np.ndarray:
         """Step the Gauss-Markov part by dt and return the current velocity (m/s, NED)."""
-        if self.model.sigma_m_s > 0.0:
+        if not self.constant:
             a = np.exp(-dt / self.model.time_constant_s)
             noise = self._rng.standard_normal(3)
             self._varying = a * self._varying + self.model.sigma_m_s * np.sqrt(1 - a * a) * noise

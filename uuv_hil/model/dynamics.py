@@ -93,7 +93,7 @@ class ForceTerms(NamedTuple):
 def force_terms(
     R: np.ndarray, nu: np.ndarray, tau: np.ndarray, params: ModelParams, v_current_ned: np.ndarray
 ) -> ForceTerms:
-    """Split the right-hand side into tau, -D(nu_r) nu_r, -g(eta) and -C nu, as they act on the body.
+    """Split the right-hand side into tau, -D(nu_r) nu_r, -g(eta) and -C nu acting on the body.
 
     R is R_b^n of the current attitude; v_current_ned the ocean current (m/s, NED).
     """

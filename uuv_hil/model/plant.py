@@ -2,6 +2,9 @@
 
 No I/O and no clock: the caller (scenario runner, MAVLink endpoint, lockstep loop) decides
 when to command and how far to advance, so the same plant serves every transport.
+Integration runs in the compiled kernel (`compiled.rk4_steps`); `advance` hands it a whole
+stretch of steps at once when nothing changes between them (no thruster lag, constant
+current), which is where most of the speed comes from.
 """
 
 from __future__ import annotations
@@ -12,20 +15,13 @@ import numpy as np
 
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.model.actuators import ThrusterBank
+from uuv_hil.model.compiled import pack_params, rk4_steps
 from uuv_hil.model.current import CurrentModel, OceanCurrent
-from uuv_hil.model.dynamics import (
-    STATE_SIZE,
-    ForceTerms,
-    force_terms,
-    model_params,
-    state_derivative,
-)
-from uuv_hil.model.integrator import rk4_step
+from uuv_hil.model.dynamics import STATE_SIZE, ForceTerms, force_terms, model_params
 from uuv_hil.model.kinematics import (
     euler_from_quaternion,
     quaternion_from_euler,
     rotation_from_quaternion,
-    unwrap_yaw,
 )
 
 STATE_COMPONENTS = ("x", "y", "z", "q0", "q1", "q2", "q3", "u", "v", "w", "p", "q", "r")
@@ -61,10 +57,6 @@ class VehicleState:
         return float(self.eta[2])
 
 
-# A state beyond these magnitudes is treated as divergence (a UUV at 1 km/s is a bug).
-_STATE_BOUND = 1e6
-
-
 class Plant:
     """6-DOF vehicle integrated with fixed-step RK4; commands are held over each step."""
 
@@ -85,6 +77,7 @@ class Plant:
         self.fidelity = fidelity
         self.dt_s = dt_s
         self.params = model_params(vehicle, fidelity)
+        self._packed_params = pack_params(self.params)
         self.thrusters = ThrusterBank(vehicle, ideal=ideal_thrusters)
         self.current = OceanCurrent(current or CurrentModel())
         eta0 = np.zeros(6) if eta0 is None else np.asarray(eta0, dtype=float)
@@ -108,7 +101,10 @@ class Plant:
 
     def command_wrench(self, tau: np.ndarray) -> None:
         """Apply an ideal body wrench [X Y Z K M N] directly (thesis 5.3.3), bypassing thrusters."""
-        self._wrench = np.asarray(tau, dtype=float).copy()
+        tau = np.array(tau, dtype=float)
+        if tau.shape != (6,):
+            raise ValueError(f"a wrench has 6 components [X Y Z K M N], got shape {tau.shape}")
+        self._wrench = tau
 
     def _tau(self) -> np.ndarray:
         if self._wrench is not None:
@@ -118,21 +114,29 @@ class Plant:
     def step(self) -> None:
         """Advance one physics step dt."""
         self.thrusters.advance(self.dt_s)
-        v_c = self.current.advance(self.dt_s)
-        x = rk4_step(state_derivative, self.x, self.dt_s, self._tau(), self.params, v_c)
-        x[3:7] /= np.sqrt(x[3:7] @ x[3:7])
-        self.steps += 1
-        bad = ~np.isfinite(x) | (np.abs(x) > _STATE_BOUND)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise DivergenceError(self.time_s, STATE_COMPONENTS[i], float(x[i]))
-        self.x = x
-        self._yaw = unwrap_yaw(self._yaw, euler_from_quaternion(x[3:7])[2])
+        self._integrate(1, self.current.advance(self.dt_s))
 
     def advance(self, duration_s: float) -> None:
         """Advance by a whole number of steps covering duration_s (rounded to the step)."""
-        for _ in range(round(duration_s / self.dt_s)):
-            self.step()
+        n_steps = round(duration_s / self.dt_s)
+        if not (self.thrusters.lag_free and self.current.constant):
+            for _ in range(n_steps):
+                self.step()
+        elif n_steps > 0:
+            # Thrust and current are the same at every step: one advance stands for them all.
+            self.thrusters.advance(self.dt_s)
+            self._integrate(n_steps, self.current.advance(self.dt_s))
+
+    def _integrate(self, n_steps: int, v_current_ned: np.ndarray) -> None:
+        """RK4 over n_steps with the present tau and current held; raise on divergence."""
+        x = np.array(self.x, dtype=float)  # a new array: holders of the old state keep it
+        taken, bad, value, self._yaw = rk4_steps(
+            x, self._tau(), v_current_ned, self._packed_params, self.dt_s, n_steps, self._yaw
+        )
+        self.x = x  # the last good state, also when a step diverged
+        self.steps += taken
+        if bad >= 0:
+            raise DivergenceError(self.time_s, STATE_COMPONENTS[bad], value)
 
     def state(self) -> VehicleState:
         """The current snapshot, with the force terms and acceleration at this instant."""

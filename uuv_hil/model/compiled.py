@@ -1,0 +1,204 @@
+"""The compiled physics kernel: the state derivative and whole RK4 steps in numba.
+
+`dynamics.state_derivative` stays the readable reference in Fossen's notation; this module
+restates the same equations (eq. 4.22 / 5.1, Fossen 2011 eq. 3.46, 2.72, 2.78, thesis eq.
+4.43, 4.46-4.47) as scalar loops over preallocated arrays, because numba cannot compile the
+reference's NamedTuple parameters, ``np.block`` and per-term temporaries, and each small
+numpy array costs more than the arithmetic it holds. That restatement, the RK4 stages of
+`integrator.rk4_step`, the quaternion normalisation, the divergence check and the yaw
+unwrapping of `plant.Plant.step` are the only code repeated, and only because compiling
+requires it; tests/test_model_compiled.py holds the two paths together to 1e-9.
+
+Parameters travel as one packed (PARAM_ROWS, 6) array (see `pack_params`) so that a call
+unboxes few arguments: a single `rk4_steps` call for one step costs about a microsecond of
+dispatch, which matters when a lockstep loop advances one step at a time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from uuv_hil.model.dynamics import STATE_SIZE, ModelParams
+
+# Row offsets into the packed parameter array: 6x6 blocks, then one row per 6-vector.
+_M_RB = 0  # 0.5 (M_RB + M_RB^T), the symmetric part C_RB is built from
+_M_A = 6  # 0.5 (M_A + M_A^T)
+_M_INV = 12  # (M_RB + M_A)^-1
+_D_LIN = 18
+_D_QUAD = 19
+_SCALARS = 20  # [weight, buoyancy, coriolis (1.0 or 0.0), 0, 0, 0]
+_CENTRES = 21  # [r_G (3), r_B (3)]
+PARAM_ROWS = 22
+
+# Work rows inside rk4_steps: the four stages, the stage state, the candidate next state and
+# the derivative's scratch.
+_K1, _K2, _K3, _K4, _XS, _XN, _SCRATCH = range(7)
+
+
+def pack_params(params: ModelParams) -> np.ndarray:
+    """ModelParams as the packed float64 array every kernel here takes."""
+    P = np.zeros((PARAM_ROWS, 6))
+    P[_M_RB : _M_RB + 6] = 0.5 * (params.M_RB + params.M_RB.T)
+    P[_M_A : _M_A + 6] = 0.5 * (params.M_A + params.M_A.T)
+    P[_M_INV : _M_INV + 6] = params.M_inv
+    P[_D_LIN] = params.D_lin
+    P[_D_QUAD] = params.D_quad
+    P[_SCALARS, :3] = (params.weight_n, params.buoyancy_n, 1.0 if params.coriolis else 0.0)
+    P[_CENTRES, :3] = params.r_G
+    P[_CENTRES, 3:] = params.r_B
+    return P
+
+
+@numba.njit(cache=True)
+def _subtract_coriolis(P: np.ndarray, row: int, v: np.ndarray, out: np.ndarray) -> None:
+    """out -= C(v) v for the symmetric inertia block at P[row:row+6] (Fossen 2011 eq. 3.46).
+
+    With a = M11 v1 + M12 v2 and b = M21 v1 + M22 v2, C(v) v = -[a x v2; a x v1 + b x v2].
+    """
+    a0 = a1 = a2 = b0 = b1 = b2 = 0.0
+    for j in range(6):
+        a0 += P[row, j] * v[j]
+        a1 += P[row + 1, j] * v[j]
+        a2 += P[row + 2, j] * v[j]
+        b0 += P[row + 3, j] * v[j]
+        b1 += P[row + 4, j] * v[j]
+        b2 += P[row + 5, j] * v[j]
+    out[0] += a1 * v[5] - a2 * v[4]
+    out[1] += a2 * v[3] - a0 * v[5]
+    out[2] += a0 * v[4] - a1 * v[3]
+    out[3] += a1 * v[2] - a2 * v[1] + b1 * v[5] - b2 * v[4]
+    out[4] += a2 * v[0] - a0 * v[2] + b2 * v[3] - b0 * v[5]
+    out[5] += a0 * v[1] - a1 * v[0] + b0 * v[4] - b1 * v[3]
+
+
+@numba.njit(cache=True)
+def _derivative(
+    x: np.ndarray,
+    tau: np.ndarray,
+    v_c: np.ndarray,
+    P: np.ndarray,
+    out: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
+    """out = f(x, tau) as `dynamics.state_derivative`, v_c the NED current.
+
+    scratch (12) holds nu_r and the net force, so that nothing is allocated per call.
+    """
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    # R_b^n(q) (Fossen 2011 eq. 2.72)
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qz * qw)
+    r02 = 2.0 * (qx * qz + qy * qw)
+    r10 = 2.0 * (qx * qy + qz * qw)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qx * qw)
+    r20 = 2.0 * (qx * qz - qy * qw)
+    r21 = 2.0 * (qy * qz + qx * qw)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    u, v, w, p, q, r = x[7], x[8], x[9], x[10], x[11], x[12]
+
+    out[0] = r00 * u + r01 * v + r02 * w
+    out[1] = r10 * u + r11 * v + r12 * w
+    out[2] = r20 * u + r21 * v + r22 * w
+    # q_dot = T_q(q) omega (Fossen 2011 eq. 2.78)
+    out[3] = 0.5 * (-qx * p - qy * q - qz * r)
+    out[4] = 0.5 * (qw * p - qz * q + qy * r)
+    out[5] = 0.5 * (qz * p + qw * q - qx * r)
+    out[6] = 0.5 * (-qy * p + qx * q + qw * r)
+
+    # Relative velocity nu_r = nu - [R^T v_c; 0]
+    nu = x[7:13]
+    nu_r, f = scratch[0:6], scratch[6:12]
+    nu_r[0] = u - (r00 * v_c[0] + r10 * v_c[1] + r20 * v_c[2])
+    nu_r[1] = v - (r01 * v_c[0] + r11 * v_c[1] + r21 * v_c[2])
+    nu_r[2] = w - (r02 * v_c[0] + r12 * v_c[1] + r22 * v_c[2])
+    nu_r[3], nu_r[4], nu_r[5] = p, q, r
+
+    # tau - D(nu_r) nu_r (thesis eq. 4.43)
+    for i in range(6):
+        f[i] = tau[i] - (P[_D_LIN, i] + P[_D_QUAD, i] * abs(nu_r[i])) * nu_r[i]
+    # - g(eta) with k_b = R^T e_z, f_g = W k_b, f_b = -B k_b (thesis eq. 4.46-4.47)
+    W, B = P[_SCALARS, 0], P[_SCALARS, 1]
+    fg0, fg1, fg2 = W * r20, W * r21, W * r22
+    fb0, fb1, fb2 = -B * r20, -B * r21, -B * r22
+    gx, gy, gz = P[_CENTRES, 0], P[_CENTRES, 1], P[_CENTRES, 2]
+    bx, by, bz = P[_CENTRES, 3], P[_CENTRES, 4], P[_CENTRES, 5]
+    f[0] += fg0 + fb0
+    f[1] += fg1 + fb1
+    f[2] += fg2 + fb2
+    f[3] += (gy * fg2 - gz * fg1) + (by * fb2 - bz * fb1)
+    f[4] += (gz * fg0 - gx * fg2) + (bz * fb0 - bx * fb2)
+    f[5] += (gx * fg1 - gy * fg0) + (bx * fb1 - by * fb0)
+    # - C_RB(nu) nu - C_A(nu_r) nu_r (full fidelity only)
+    if P[_SCALARS, 2] != 0.0:
+        _subtract_coriolis(P, _M_RB, nu, f)
+        _subtract_coriolis(P, _M_A, nu_r, f)
+    # nu_dot = M^-1 (tau - C - D - g)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += P[_M_INV + i, j] * f[j]
+        out[7 + i] = acc
+
+
+@numba.njit(cache=True)
+def state_derivative_compiled(
+    x: np.ndarray, tau: np.ndarray, P: np.ndarray, v_current_ned: np.ndarray
+) -> np.ndarray:
+    """x_dot for packed parameters P: the compiled twin of `dynamics.state_derivative`."""
+    out = np.empty(STATE_SIZE)
+    _derivative(x, tau, v_current_ned, P, out, np.empty(12))
+    return out
+
+
+_STATE_BOUND = 1e6  # |component| beyond this counts as divergence (a UUV at 1 km/s is a bug)
+
+
+@numba.njit(cache=True)
+def rk4_steps(
+    x: np.ndarray,
+    tau: np.ndarray,
+    v_c: np.ndarray,
+    P: np.ndarray,
+    h: float,
+    n_steps: int,
+    yaw: float,
+) -> tuple[int, int, float, float]:
+    """Take up to n_steps RK4 steps of h in place on x, tau and v_c held throughout.
+
+    Each step renormalises the quaternion, checks every component for NaN, inf or
+    |value| > 1e6 and continues the unwrapped yaw. Returns (steps taken, index of the bad
+    component or -1, its value, unwrapped yaw); on divergence x keeps the last good state
+    and the steps taken include the bad one.
+    """
+    work = np.empty((7, STATE_SIZE))
+    k1, k2, k3, k4, xs, xn = work[_K1], work[_K2], work[_K3], work[_K4], work[_XS], work[_XN]
+    s = work[_SCRATCH]
+    half, sixth = 0.5 * h, h / 6.0
+    for step in range(n_steps):
+        _derivative(x, tau, v_c, P, k1, s)
+        for i in range(STATE_SIZE):
+            xs[i] = x[i] + half * k1[i]
+        _derivative(xs, tau, v_c, P, k2, s)
+        for i in range(STATE_SIZE):
+            xs[i] = x[i] + half * k2[i]
+        _derivative(xs, tau, v_c, P, k3, s)
+        for i in range(STATE_SIZE):
+            xs[i] = x[i] + h * k3[i]
+        _derivative(xs, tau, v_c, P, k4, s)
+        for i in range(STATE_SIZE):
+            xn[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        norm = math.sqrt(xn[3] * xn[3] + xn[4] * xn[4] + xn[5] * xn[5] + xn[6] * xn[6])
+        for i in range(3, 7):
+            xn[i] /= norm
+        for i in range(STATE_SIZE):
+            if not math.isfinite(xn[i]) or abs(xn[i]) > _STATE_BOUND:
+                return step + 1, i, xn[i], yaw
+        x[:] = xn
+        # euler_from_quaternion's psi, then unwrap_yaw
+        psi = math.atan2(2.0 * (x[3] * x[6] + x[4] * x[5]), 1.0 - 2.0 * (x[5] * x[5] + x[6] * x[6]))
+        yaw += (psi - yaw + math.pi) % (2.0 * math.pi) - math.pi
+    return n_steps, -1, 0.0, yaw
