@@ -176,7 +176,7 @@ SCENARIO_CASES = [
 def test_bad_scenario_exits_2_with_one_line(tmp_path: Path, edit, key: str) -> None:
     path = tmp_path / "scenario.toml"
     path.write_text(edit(SCENARIO))
-    result = run_cli("run", str(path))
+    result = run_cli("run", str(path), "--no-log")
     assert result.returncode == 2, result.stdout + result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr

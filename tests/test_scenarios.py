@@ -52,7 +52,15 @@ def test_pd_thrusters_case3_does_not_converge_in_the_unactuated_direction() -> N
 
 def test_summary_json_and_exit_codes(tmp_path: Path) -> None:
     out = tmp_path / "summary.json"
-    result = run_cli("run", str(THESIS_SCENARIOS / "pd_wrench_case2.toml"), "--summary", str(out))
+    log = tmp_path / "run.mcap"
+    result = run_cli(
+        "run",
+        str(THESIS_SCENARIOS / "pd_wrench_case2.toml"),
+        "--summary",
+        str(out),
+        "--log",
+        str(log),
+    )
     assert result.returncode == 0, result.stderr
     assert "PASS" in result.stdout and "pd_wrench_case2" in result.stdout
     summary = json.loads(out.read_text())
@@ -62,6 +70,7 @@ def test_summary_json_and_exit_codes(tmp_path: Path) -> None:
     assert len(summary["initial_command"]["thrust_n"]) == 4
     assert summary["initial_command"]["wrench"][0] == pytest.approx(1355.56, abs=0.01)
     assert {"name", "ok", "value", "limit"} <= set(summary["checks"][0])
+    assert summary["log"] == str(log) and log.stat().st_size > 0
 
 
 def test_failing_criterion_exits_1(tmp_path: Path) -> None:
@@ -72,6 +81,6 @@ def test_failing_criterion_exits_1(tmp_path: Path) -> None:
     text += '\n[[checks]]\nname = "impossible"\nquantity = "final.eta.x"\nmin = 1.0\n'
     path = tmp_path / "fails.toml"
     path.write_text(text)
-    result = run_cli("run", str(path))
+    result = run_cli("run", str(path), "--no-log")
     assert result.returncode == 1
     assert "[FAIL] impossible" in result.stdout

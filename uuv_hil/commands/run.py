@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 from firmware_stub.config import ConfigError
 from firmware_stub.vehicle_math import DOF_NAMES
 from uuv_hil.model.plant import DivergenceError
-from uuv_hil.scenario.config import load_scenario
+from uuv_hil.recording.recorder import default_log_path, raise_on_sigterm
+from uuv_hil.recording.run_log import open_scenario_log
+from uuv_hil.scenario.config import Scenario, load_scenario
 from uuv_hil.scenario.runner import run_scenario
 
 
@@ -35,6 +38,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OUT.json",
         help="write the summary JSON (a list when several scenarios ran)",
     )
+    log = p.add_mutually_exclusive_group()
+    log.add_argument(
+        "--log",
+        type=Path,
+        metavar="PATH",
+        help="MCAP log file (one scenario) or folder (several); "
+        "default logs/<UTC timestamp>_<scenario>.mcap",
+    )
+    log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.set_defaults(func=main)
 
 
@@ -75,17 +87,46 @@ def describe(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def log_path(args: argparse.Namespace, scenario: Scenario, several: bool) -> Path | None:
+    """Where this scenario's log goes: None for the default name under logs/."""
+    if args.log is None:
+        return None
+    if several or args.log.is_dir():
+        return default_log_path(scenario.name, args.log)
+    return args.log
+
+
+def run_logged(scenario: Scenario, path: Path | None) -> dict[str, Any]:
+    """Run one scenario with its MCAP log, finalised however the run ends."""
+    recorder = open_scenario_log(scenario, path)
+    summary: dict[str, Any] | None = None
+    try:
+        with raise_on_sigterm():
+            summary = run_scenario(scenario, recorder)
+            summary["log"] = str(recorder.path)
+    except DivergenceError as exc:
+        recorder.event(exc.time_s, "error", str(exc))
+        raise
+    finally:
+        recorder.close(summary)
+    return summary
+
+
 def main(args: argparse.Namespace) -> int:
     scenarios = [load_scenario(path) for path in scenario_files(args.scenarios)]
     summaries = []
     for scenario in scenarios:
         try:
-            summary = run_scenario(scenario)
+            if args.no_log:
+                summary = run_scenario(scenario)
+            else:
+                summary = run_logged(scenario, log_path(args, scenario, len(scenarios) > 1))
         except DivergenceError as exc:
-            raise ConfigError(
-                scenario.path, "", f"{exc}; reduce dt_s or check the vehicle"
-            ) from None
+            print(f"{scenario.path}: {exc}; reduce dt_s or check the vehicle", file=sys.stderr)
+            return 1
         print(describe(summary), flush=True)
+        if summary["log"]:
+            print(f"  log: {summary['log']}", flush=True)
         summaries.append(summary)
     if args.summary:
         document = summaries[0] if len(summaries) == 1 else summaries
