@@ -14,7 +14,7 @@ from uuv_hil.recording.synthetic import write_synthetic_run
 @pytest.fixture
 def uuv_hil(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
     """Call `uuv-hil ARGS` in-process with only the log and replay commands registered."""
-    monkeypatch.setattr(cli, "COMMANDS", ("log",))
+    monkeypatch.setattr(cli, "COMMANDS", ("log", "replay"))
 
     def call(*argv: str) -> tuple[int, str, str]:
         code = cli.main(list(argv))

@@ -1,0 +1,142 @@
+"""A run as columns (one numpy array per quantity), read from a log or gathered live.
+
+Rerun takes whole columns with `send_columns`, so both the `.mcap` replay and the live
+viewer first turn samples into these arrays and then share one sender.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from firmware_stub.vehicle import Vehicle
+from uuv_hil.model.plant import VehicleState
+from uuv_hil.recording import schemas
+from uuv_hil.recording.logfile import open_log
+
+# foxglove.Log levels and Recorder.event level names -> Rerun TextLog levels.
+LEVEL_NAMES = {0: "INFO", 1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
+EVENT_LEVELS = {"debug": "DEBUG", "info": "INFO", "warning": "WARN", "warn": "WARN"}
+EVENT_LEVELS |= {"error": "ERROR", "fatal": "CRITICAL"}
+
+
+@dataclass(frozen=True)
+class Thrusters:
+    """Names and body-frame geometry of the thrusters, for labels and thrust arrows."""
+
+    names: list[str]
+    positions_m: np.ndarray  # n x 3, body FRD
+    directions: np.ndarray  # n x 3, unit
+
+    @classmethod
+    def of(cls, vehicle: Vehicle) -> Thrusters:
+        return cls(
+            names=[t.name for t in vehicle.thrusters],
+            positions_m=np.array([t.position_m for t in vehicle.thrusters]),
+            directions=np.array([t.direction for t in vehicle.thrusters]),
+        )
+
+    @classmethod
+    def from_channel_metadata(cls, text: str | None, n: int) -> Thrusters:
+        """From the /vehicle/thrusters channel metadata; unnamed at the origin if missing."""
+        if not text:
+            return cls([f"T{i + 1}" for i in range(n)], np.zeros((n, 3)), np.zeros((n, 3)))
+        entries = json.loads(text)
+        return cls(
+            names=[e["name"] for e in entries],
+            positions_m=np.array([e["position_m"] for e in entries], dtype=float).reshape(-1, 3),
+            directions=np.array([e["direction"] for e in entries], dtype=float).reshape(-1, 3),
+        )
+
+
+@dataclass
+class RunSeries:
+    """Sampled quantities of a run; each block has its own time column (s)."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    eta: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    quaternion: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # w x y z
+    thrust_commanded_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    thrust_actual_n: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    controller_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    reference_eta: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    event_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    event_level: list[str] = field(default_factory=list)
+    event_text: list[str] = field(default_factory=list)
+
+
+def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
+    """The columns, thruster geometry and scenario name of a finalised log."""
+    states, thrusters, controller, events = [], [], [], []
+    with open_log(path) as reader:
+        summary = reader.get_summary()
+        assert summary is not None  # open_log checked
+        meta = {c.topic: c.metadata for c in summary.channels.values()}
+        run_meta = {m.name: m.metadata for m in reader.iter_metadata()}.get("run", {})
+        by_topic = {
+            schemas.TOPIC_STATE: states,
+            schemas.TOPIC_THRUSTERS: thrusters,
+            schemas.TOPIC_CONTROLLER: controller,
+            schemas.TOPIC_EVENTS: events,
+        }
+        for _, channel, message, proto in reader.iter_decoded_messages(topics=list(by_topic)):
+            by_topic[channel.topic].append((message.log_time, proto))
+    n = len(thrusters[0][1].actual_n) if thrusters else 0
+    series = RunSeries(
+        t=np.array([m.time_s for _, m in states]),
+        eta=np.array([m.eta for _, m in states]).reshape(-1, 6),
+        quaternion=np.array([m.quaternion for _, m in states]).reshape(-1, 4),
+        thrust_commanded_n=np.array([m.commanded_n for _, m in thrusters]).reshape(-1, n),
+        thrust_actual_n=np.array([m.actual_n for _, m in thrusters]).reshape(-1, n),
+        controller_t=np.array([m.time_s for _, m in controller]),
+        reference_eta=np.array([m.reference_eta for _, m in controller]).reshape(-1, 6),
+        event_t=np.array([schemas.sim_time_s(t) for t, _ in events]),
+        event_level=[LEVEL_NAMES.get(m.level, "INFO") for _, m in events],
+        event_text=[f"[{m.name}] {m.message}" if m.name else m.message for _, m in events],
+    )
+    geometry = Thrusters.from_channel_metadata(
+        meta.get(schemas.TOPIC_THRUSTERS, {}).get("thrusters"), n
+    )
+    return series, geometry, run_meta.get("scenario", path.stem)
+
+
+class SeriesBuffer:
+    """Samples gathered during a live run, drained into RunSeries batches."""
+
+    def __init__(self) -> None:
+        self._states: list[VehicleState] = []
+        self._controller: list[tuple[float, np.ndarray]] = []
+        self._events: list[tuple[float, str, str]] = []
+
+    def __len__(self) -> int:
+        return len(self._states) + len(self._controller) + len(self._events)
+
+    def state(self, state: VehicleState) -> None:
+        self._states.append(state)
+
+    def controller(self, time_s: float, reference_eta: np.ndarray) -> None:
+        self._controller.append((time_s, np.asarray(reference_eta, dtype=float)))
+
+    def event(self, time_s: float, level: str, text: str) -> None:
+        self._events.append((time_s, EVENT_LEVELS.get(level.lower(), "INFO"), text))
+
+    def drain(self) -> RunSeries:
+        """Everything gathered since the last drain."""
+        states, controller, events = self._states, self._controller, self._events
+        self._states, self._controller, self._events = [], [], []
+        n = states[0].thrust_actual_n.size if states else 0
+        return RunSeries(
+            t=np.array([s.time_s for s in states]),
+            eta=np.array([s.eta for s in states]).reshape(-1, 6),
+            quaternion=np.array([s.quaternion for s in states]).reshape(-1, 4),
+            thrust_commanded_n=np.array([s.thrust_commanded_n for s in states]).reshape(-1, n),
+            thrust_actual_n=np.array([s.thrust_actual_n for s in states]).reshape(-1, n),
+            controller_t=np.array([t for t, _ in controller]),
+            reference_eta=np.array([r for _, r in controller]).reshape(-1, 6),
+            event_t=np.array([t for t, _, _ in events]),
+            event_level=[level for _, level, _ in events],
+            event_text=[text for _, _, text in events],
+        )
