@@ -64,7 +64,8 @@ class Snapshot:
     bar30_pa: float
     internal_baro_pa: float
     imu: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]  # (accel, gyro) x2
-    lat_lon_deg: tuple[float, float]
+    lat_lon_deg: tuple[float, float]  # the estimate: home unless has_position
+    truth_lat_lon_deg: tuple[float, float]
     surface_alt_m: float
     has_position: bool
     battery: Battery
@@ -346,7 +347,7 @@ def hil_state_quaternion(s: Snapshot) -> list:
     st = s.state
     accel_mg = st.nu_dot[:3] / 9.80665 * 1000.0
     v = s.velocity_ned * 100.0
-    lat, lon = s.lat_lon_deg
+    lat, lon = s.truth_lat_lon_deg
     return [
         mavlink.MAVLink_hil_state_quaternion_message(
             time_usec=s.usec,

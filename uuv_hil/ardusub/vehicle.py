@@ -142,7 +142,7 @@ class ArduSubVehicle:
         state = self.plant.state()
         bar30 = self.sensors.bar30_pressure_pa(state.depth_m)
         imu = tuple(self.sensors.imu(state.quaternion, state.nu, state.nu_dot) for _ in range(2))
-        north, east = state.eta[:2] if self.has_position else (0.0, 0.0)
+        truth = self.sensors.lat_lon_deg(*state.eta[:2])
         return telemetry.Snapshot(
             time_s=now_s,
             state=state,
@@ -156,7 +156,8 @@ class ArduSubVehicle:
             bar30_pa=bar30,
             internal_baro_pa=SURFACE_PRESSURE_PA + self.sensors.rng.normal(0.0, 5.0),
             imu=imu,
-            lat_lon_deg=self.sensors.lat_lon_deg(north, east),
+            lat_lon_deg=truth if self.has_position else self.sensors.lat_lon_deg(0.0, 0.0),
+            truth_lat_lon_deg=truth,
             surface_alt_m=self.sensors.home.surface_alt_m,
             has_position=self.has_position,
             battery=self._battery(),

@@ -1,0 +1,158 @@
+"""`uuv-hil sim`: play an ArduSub vehicle on MAVLink until stopped.
+
+Seams for others: `RUNNERS` maps a timing mode to its loop (add "lockstep" there and a
+`--lockstep` flag to the `timing` group via `TIMING_FLAGS`), and `frame_hook(args)` is
+where an MCAP logger attaches (`--log PATH` / `--no-log`); every raw frame in and out of
+every link passes that hook.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from firmware_stub.config import ConfigError
+from firmware_stub.vehicle import load_vehicle
+from uuv_hil.ardusub.sensors import Home
+from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.transport.frames import FrameHook
+from uuv_hil.transport.router import Router
+from uuv_hil.transport.udp import DEFAULT_ENDPOINTS, UdpLink
+
+TICK_S = 0.002  # how often the real-time loop polls links and advances the plant
+MAX_LAG_S = 0.2  # if the plant falls further behind the wall clock, simulated time slips
+MAX_DT_S = 0.05
+
+Runner = Callable[[Router, float | None], None]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "sim",
+        help="simulate a vehicle that speaks MAVLink like ArduSub",
+        description="Run the vehicle as an ArduSub autopilot on MAVLink (QGroundControl, "
+        "MAVProxy, pymavlink scripts, companion controllers) until Ctrl-C or --duration. "
+        f"Default endpoints: {' and '.join(DEFAULT_ENDPOINTS)}.",
+    )
+    p.add_argument("--vehicle", required=True, type=Path, metavar="NAME.toml")
+    p.add_argument(
+        "--mavlink",
+        action="append",
+        metavar="CONN",
+        help="pymavlink connection string (udpin:, udpout:, udp:, tcp:, tcpin:); repeat for "
+        "several clients; server endpoints without an address bind 127.0.0.1",
+    )
+    timing = p.add_mutually_exclusive_group()
+    for flag, help_text in TIMING_FLAGS.items():
+        timing.add_argument(
+            f"--{flag}", dest="timing", action="store_const", const=flag, help=help_text
+        )
+    p.set_defaults(timing="realtime")
+    p.add_argument("--duration", metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--seed", default="0", metavar="N", help="sensor-noise seed (default 0)")
+    p.add_argument("--dt", default="0.001", metavar="S", help="physics step (default 0.001)")
+    p.add_argument(
+        "--home",
+        metavar="LAT,LON[,ALT]",
+        help="dive site: latitude, longitude (deg) and surface altitude MSL (m)",
+    )
+    p.add_argument(
+        "--position-estimate",
+        action="store_true",
+        help="report ground-truth position (as with a DVL): LOCAL_POSITION_NED, lat/lon",
+    )
+    p.set_defaults(func=main)
+
+
+def _number(flag: str, text: str, kind: type, minimum: float, maximum: float) -> float:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise ConfigError(flag, "", f"expected a {kind.__name__}, got {text!r}") from None
+    if not (math.isfinite(value) and minimum <= value <= maximum):
+        raise ConfigError(flag, "", f"{text} is outside {minimum:g}..{maximum:g}")
+    return value
+
+
+def parse_home(text: str | None) -> Home:
+    if text is None:
+        return Home()
+    parts = text.split(",")
+    if len(parts) not in (2, 3):
+        raise ConfigError("--home", "", f"expected LAT,LON or LAT,LON,ALT, got {text!r}")
+    lat = _number("--home", parts[0], float, -90.0, 90.0)
+    lon = _number("--home", parts[1], float, -180.0, 180.0)
+    alt = _number("--home", parts[2], float, -500.0, 9000.0) if len(parts) == 3 else 0.0
+    return Home(lat, lon, alt)
+
+
+def frame_hook(args: argparse.Namespace) -> FrameHook | None:
+    """The raw-frame hook for every link; the MCAP logger plugs in here (--log/--no-log)."""
+    return None
+
+
+def run_realtime(router: Router, duration_s: float | None) -> None:
+    """Advance simulated time with the wall clock; slip (and say so) if the plant can't keep up."""
+    router.pump(router.vehicle.plant.dt_s)  # the first step compiles the plant's kernel
+    start = time.monotonic() - router.vehicle.time_s
+    slipped_s = 0.0
+    warned = False
+    while True:
+        now_s = time.monotonic() - start - slipped_s
+        behind = now_s - router.vehicle.time_s
+        if behind > MAX_LAG_S:
+            slipped_s += behind - MAX_LAG_S
+            now_s -= behind - MAX_LAG_S
+            if not warned:
+                print("uuv-hil sim: warning: slower than real time", file=sys.stderr)
+                warned = True
+        if duration_s is not None and now_s >= duration_s:
+            router.pump(duration_s)
+            return
+        router.pump(now_s)
+        time.sleep(max(0.0, TICK_S - (time.monotonic() - start - slipped_s - now_s)))
+
+
+TIMING_FLAGS = {"realtime": "advance simulated time with the wall clock (default)"}
+RUNNERS: dict[str, Runner] = {"realtime": run_realtime}
+
+
+def main(args: argparse.Namespace) -> int:
+    duration = (
+        None if args.duration is None else _number("--duration", args.duration, float, 1e-3, 1e7)
+    )
+    seed = int(_number("--seed", args.seed, int, 0, 2**63 - 1))
+    dt = _number("--dt", args.dt, float, 1e-5, MAX_DT_S)
+    home = parse_home(args.home)
+    vehicle = load_vehicle(args.vehicle)
+    sim = ArduSubVehicle(
+        vehicle, seed=seed, home=home, dt_s=dt, has_position=args.position_estimate
+    )
+    hook = frame_hook(args)
+    connections = args.mavlink or list(DEFAULT_ENDPOINTS)
+    links = []
+    try:
+        for i, connection in enumerate(connections):
+            links.append(UdpLink(i, connection, hook))
+        router = Router(sim, links)
+        names = ", ".join(link.connection for link in links)
+        print(
+            f"uuv-hil sim: {vehicle.name} as ArduSub on {names} ({args.timing}, step "
+            f"{dt * 1e3:g} ms); Ctrl-C stops",
+            file=sys.stderr,
+        )
+        RUNNERS[args.timing](router, duration)
+    finally:
+        for link in links:
+            link.close()
+    eta = sim.plant.state().eta
+    print(
+        f"uuv-hil sim: stopped at t = {sim.time_s:.3f} s, position "
+        f"({eta[0]:+.3f}, {eta[1]:+.3f}, {eta[2]:+.3f}) m, {sim.comm_frames} frames in, "
+        f"{sim.comm_errors} bad"
+    )
+    return 0

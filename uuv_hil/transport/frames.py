@@ -1,0 +1,82 @@
+"""Framing shared by every link: parse incoming bytes, pack outgoing messages, call the hook.
+
+Bad input never raises: bad-CRC, unknown-id and truncated frames come out as
+MAVLink_bad_data / MAVLink_unknown messages, which the vehicle counts (SYS_STATUS
+errors_comm) and drops.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+FrameHook = Callable[[str, bytes, float], None]
+TO_VEHICLE, FROM_VEHICLE = "to_vehicle", "from_vehicle"
+VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
+
+
+def _parser() -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def _raw(msg: mavlink.MAVLink_message) -> bytes:
+    if isinstance(msg, mavlink.MAVLink_bad_data):
+        return bytes(msg.data)
+    return bytes(msg.get_msgbuf())
+
+
+class FrameLink:
+    """Base of a link: subclasses move bytes (`_read`, `_write`), this class does MAVLink.
+
+    Datagram links parse each datagram on its own, so a truncated frame is dropped with
+    its datagram instead of swallowing the next one; stream links keep one parser.
+    """
+
+    def __init__(self, link_id: int, on_frame: FrameHook | None, datagrams: bool) -> None:
+        self.link_id = link_id
+        self.on_frame = on_frame
+        self.datagrams = datagrams
+        self._packer = mavlink.MAVLink(None, VEHICLE_SYSID, VEHICLE_COMPID)
+        self._stream_parser = _parser()
+
+    def _read(self) -> bytes:
+        """One datagram (or whatever bytes are waiting); b"" when there is nothing."""
+        raise NotImplementedError
+
+    def _write(self, raw: bytes) -> None:
+        raise NotImplementedError
+
+    def poll(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Every message waiting on the link, bad frames included (as BAD_DATA/UNKNOWN)."""
+        messages: list[mavlink.MAVLink_message] = []
+        while raw := self._read():
+            messages += self._parse(bytes(raw), now_s)
+        return messages
+
+    def _parse(self, raw: bytes, now_s: float) -> list[mavlink.MAVLink_message]:
+        parser = _parser() if self.datagrams else self._stream_parser
+        try:
+            frames = parser.parse_buffer(raw) or []
+        except Exception as exc:  # pymavlink can raise on hostile input; never stop the sim
+            frames = [mavlink.MAVLink_bad_data(bytearray(raw), f"parser error: {exc}")]
+        if self.datagrams and parser.buf_len() > 0:
+            leftover = bytearray(raw[len(raw) - parser.buf_len() :])
+            frames.append(mavlink.MAVLink_bad_data(leftover, "truncated frame"))
+        if self.on_frame:
+            for frame in frames:
+                self.on_frame(TO_VEHICLE, _raw(frame), now_s)
+        return frames
+
+    def send(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        """Pack as MAVLink 2 from system 1, component 1 and write it."""
+        raw = bytes(msg.pack(self._packer))
+        self._packer.seq = (self._packer.seq + 1) % 256
+        self._write(raw)
+        if self.on_frame:
+            self.on_frame(FROM_VEHICLE, raw, now_s)
+
+    def close(self) -> None:
+        """Release the link's resources (nothing for in-process links)."""
