@@ -51,8 +51,7 @@ class LiveViewer:
         """Vehicle pose, thrusters, depth and eta plots (pwm_us is not shown)."""
         self._buffer.state(state)
         self._positions.append(state.eta[:3])
-        self._time_s = state.time_s
-        self._maybe_send()
+        self._advance_to(state.time_s)
 
     def controller(
         self,
@@ -63,11 +62,11 @@ class LiveViewer:
     ) -> None:
         """The reference lines of the eta plots."""
         self._buffer.controller(time_s, np.asarray(reference_eta, dtype=float))
-        self._maybe_send()
+        self._advance_to(time_s)
 
     def event(self, time_s: float, level: str, text: str) -> None:
         self._buffer.event(time_s, level, text)
-        self._maybe_send()
+        self._advance_to(time_s)
 
     def mavlink(self, time_s: float, direction: str, raw: bytes) -> None:
         """Only STATUSTEXT is shown (in the event log), as the Recorder mirrors it."""
@@ -76,7 +75,9 @@ class LiveViewer:
                 level, text = statustext(frame)
                 self._buffer.event(time_s, level, f"[STATUSTEXT {direction}] {text}")
 
-    def _maybe_send(self) -> None:
+    def _advance_to(self, time_s: float) -> None:
+        """Note the latest simulation time seen; send the batch when it is due."""
+        self._time_s = max(self._time_s, time_s)
         if time.monotonic() - self._last_send >= self._batch_s:
             self.send()
 

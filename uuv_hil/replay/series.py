@@ -68,6 +68,11 @@ class RunSeries:
     event_text: list[str] = field(default_factory=list)
 
 
+def _rows(values: list, width: int) -> np.ndarray:
+    """len(values) x width array, also when there are no values."""
+    return np.array(values, dtype=float).reshape(len(values), width)
+
+
 def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
     """The columns, thruster geometry and scenario name of a finalised log."""
     states, thrusters, controller, events = [], [], [], []
@@ -87,12 +92,12 @@ def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
     n = len(thrusters[0][1].actual_n) if thrusters else 0
     series = RunSeries(
         t=np.array([m.time_s for _, m in states]),
-        eta=np.array([m.eta for _, m in states]).reshape(-1, 6),
-        quaternion=np.array([m.quaternion for _, m in states]).reshape(-1, 4),
-        thrust_commanded_n=np.array([m.commanded_n for _, m in thrusters]).reshape(-1, n),
-        thrust_actual_n=np.array([m.actual_n for _, m in thrusters]).reshape(-1, n),
+        eta=_rows([m.eta for _, m in states], 6),
+        quaternion=_rows([m.quaternion for _, m in states], 4),
+        thrust_commanded_n=_rows([m.commanded_n for _, m in thrusters], n),
+        thrust_actual_n=_rows([m.actual_n for _, m in thrusters], n),
         controller_t=np.array([m.time_s for _, m in controller]),
-        reference_eta=np.array([m.reference_eta for _, m in controller]).reshape(-1, 6),
+        reference_eta=_rows([m.reference_eta for _, m in controller], 6),
         event_t=np.array([schemas.sim_time_s(t) for t, _ in events]),
         event_level=[LEVEL_NAMES.get(m.level, "INFO") for _, m in events],
         event_text=[f"[{m.name}] {m.message}" if m.name else m.message for _, m in events],
@@ -130,12 +135,12 @@ class SeriesBuffer:
         n = states[0].thrust_actual_n.size if states else 0
         return RunSeries(
             t=np.array([s.time_s for s in states]),
-            eta=np.array([s.eta for s in states]).reshape(-1, 6),
-            quaternion=np.array([s.quaternion for s in states]).reshape(-1, 4),
-            thrust_commanded_n=np.array([s.thrust_commanded_n for s in states]).reshape(-1, n),
-            thrust_actual_n=np.array([s.thrust_actual_n for s in states]).reshape(-1, n),
+            eta=_rows([s.eta for s in states], 6),
+            quaternion=_rows([s.quaternion for s in states], 4),
+            thrust_commanded_n=_rows([s.thrust_commanded_n for s in states], n),
+            thrust_actual_n=_rows([s.thrust_actual_n for s in states], n),
             controller_t=np.array([t for t, _ in controller]),
-            reference_eta=np.array([r for _, r in controller]).reshape(-1, 6),
+            reference_eta=_rows([r for _, r in controller], 6),
             event_t=np.array([t for t, _, _ in events]),
             event_level=[level for _, level, _ in events],
             event_text=[text for _, _, text in events],
