@@ -11,8 +11,8 @@ from uuv_hil import cli
 from uuv_hil.recording.synthetic import write_synthetic_run
 
 
-@pytest.fixture
-def uuv_hil(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
+@pytest.fixture(name="uuv_hil")
+def uuv_hil_fixture(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
     """Call `uuv-hil ARGS` in-process with only the log and replay commands registered."""
     monkeypatch.setattr(cli, "COMMANDS", ("log", "replay"))
 

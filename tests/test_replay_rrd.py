@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from rerun.chunk import McapReader, RrdReader
 
 from firmware_stub.vehicle import load_vehicle
-from uuv_hil import cli
+from tests.test_recording_cli import uuv_hil_fixture  # noqa: F401  (the `uuv_hil` fixture)
 from uuv_hil.model.plant import Plant
 from uuv_hil.recording.synthetic import THESIS_VEHICLE, SyntheticRun, write_synthetic_run
 from uuv_hil.replay import LiveViewer
@@ -32,18 +32,6 @@ ENTITIES = {
     *(f"/position/{a}/{r}" for a in ("surge", "sway", "heave") for r in ("actual", "reference")),
     *(f"/attitude/{a}/{r}" for a in ("roll", "pitch", "yaw") for r in ("actual", "reference")),
 }
-
-
-@pytest.fixture
-def uuv_hil(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
-    monkeypatch.setattr(cli, "COMMANDS", ("log", "replay"))
-
-    def call(*argv: str) -> tuple[int, str, str]:
-        code = cli.main(list(argv))
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return call
 
 
 @pytest.fixture(scope="module")
