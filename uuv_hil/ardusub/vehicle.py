@@ -412,7 +412,7 @@ class ArduSubVehicle:
         if msg_id not in telemetry.BUILDERS:
             return mavlink.MAV_RESULT_DENIED, []
         interval = self.links[link_id].interval_s(msg_id)
-        interval_us = -1 if interval is None else int(interval * 1e6)
+        interval_us = -1 if interval is None else round(interval * 1e6)
         reply = mavlink.MAVLink_message_interval_message(message_id=msg_id, interval_us=interval_us)
         return mavlink.MAV_RESULT_ACCEPTED, [(link_id, reply)]
 
