@@ -87,7 +87,9 @@ def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
             schemas.TOPIC_CONTROLLER: controller,
             schemas.TOPIC_EVENTS: events,
         }
-        for _, channel, message, proto in reader.iter_decoded_messages(topics=list(by_topic)):
+        for _, channel, message, proto in reader.iter_decoded_messages(
+            topics=list(by_topic), log_time_order=False
+        ):
             by_topic[channel.topic].append((message.log_time, proto))
     n = len(thrusters[0][1].actual_n) if thrusters else 0
     series = RunSeries(
