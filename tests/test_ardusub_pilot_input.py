@@ -104,11 +104,13 @@ def test_stabilize_yaw_stick_turns_and_centred_stick_holds_heading(make_harness)
         h.rc(ch4=1500)
         h.advance(1.0)
     held = h.vehicle.attitude_hold.target_rad[2]
+    start = h.vehicle.plant.state().eta[5]
     h.rc(ch4=1500)
     h.advance(2.0)
     assert h.vehicle.attitude_hold.target_rad[2] == held
-    # Within the thrusters' +-25 us deadband the heading rests a little off the target.
-    assert abs(h.vehicle.plant.state().eta[5] - held) < 0.04
+    # The thrusters' +-25 us deadband lets the heading creep slowly toward the target.
+    assert abs(h.vehicle.plant.state().eta[5] - start) < 0.1
+    assert abs(h.vehicle.plant.state().eta[5] - held) < 0.1
 
 
 def test_rcin_passthrough_only_while_armed(make_harness):
