@@ -1,0 +1,75 @@
+"""Malformed, bad-CRC, truncated and unknown frames are counted and dropped; the vehicle
+keeps answering. Every frame in and out passes the on_frame hook."""
+
+# ruff: noqa: F811 (pytest fixtures imported from the support module)
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.vehicle import load_vehicle
+from tests.test_ardusub_support import CONFIGS, make_harness, of_type  # noqa: F401
+from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.transport.memory import MemoryLink
+from uuv_hil.transport.router import Router
+
+
+def ping(h) -> bool:
+    replies = h.send(mavlink.MAVLink_timesync_message(0, 42))
+    return bool(of_type(replies, "TIMESYNC"))
+
+
+def frame(h, msg) -> bytearray:
+    return bytearray(msg.pack(h.client.mav))
+
+
+def test_bad_frames_are_counted_in_sys_status(make_harness):
+    h = make_harness()
+    good = frame(h, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    unknown = bytearray(good)
+    unknown[7:10] = b"\x99\x99\x00"  # message id 39321: not in the dialect
+    for raw in (bytes(bad_crc), bytes(good[:7]), bytes(unknown), b"\xfd"):
+        h.send_raw(raw)
+        assert ping(h)  # still answering
+    assert h.vehicle.comm_errors == 4
+    status = h.latest("SYS_STATUS")
+    assert status.errors_comm == 4
+    assert status.drop_rate_comm == int(10000 * 4 / (4 + h.vehicle.comm_frames))
+
+
+def test_garbage_before_a_good_frame_still_delivers_it(make_harness):
+    h = make_harness()
+    raw = frame(h, mavlink.MAVLink_timesync_message(0, 7))
+    replies = h.send_raw(b"\x00\x01garbage" + bytes(raw))
+    assert of_type(replies, "TIMESYNC")[0].ts1 == 7
+    assert h.vehicle.comm_errors >= 1
+
+
+def test_frame_hook_sees_both_directions(make_harness):
+    h = make_harness()
+    h.advance(1.0)
+    ping(h)
+    directions = {direction for direction, _, _ in h.frames}
+    assert directions == {"to_vehicle", "from_vehicle"}
+    incoming = [raw for direction, raw, _ in h.frames if direction == "to_vehicle"]
+    parser = mavlink.MAVLink(None)
+    assert [m.get_type() for m in parser.parse_buffer(b"".join(incoming))] == [
+        "HEARTBEAT",
+        "TIMESYNC",
+    ]
+    times = [t for _, _, t in h.frames]
+    assert times == sorted(times) and times[-1] == h.now_s
+
+
+def test_memory_link_behaves_like_udp():
+    vehicle = ArduSubVehicle(load_vehicle(CONFIGS / "bluerov2.toml"), dt_s=0.01)
+    link = MemoryLink(link_id=3)
+    router = Router(vehicle, [link])
+    link.client_send(mavlink.MAVLink_timesync_message(0, 5))
+    link.client_send_raw(b"\xfd\x09")
+    router.pump(0.5)
+    received = link.client_receive()
+    assert of_type(received, "TIMESYNC")[0].ts1 == 5
+    assert of_type(received, "HEARTBEAT")
+    assert vehicle.comm_errors == 1
