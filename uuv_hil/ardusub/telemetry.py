@@ -36,6 +36,9 @@ SENSORS = (
     | mavlink.MAV_SYS_STATUS_AHRS
     | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
 )
+# Health bits of absent sensors read healthy: MAVProxy announces "fence breach" whenever the
+# geofence health bit is clear, present or not.
+SENSORS_HEALTH = SENSORS | mavlink.MAV_SYS_STATUS_GEOFENCE
 TEMPERATURE_CDEG = 1500  # 15 degC water
 MAG_FIELD_NED_MGAUSS = np.array([200.0, 0.0, 400.0])
 
@@ -119,7 +122,7 @@ def sys_status(s: Snapshot) -> list:
         mavlink.MAVLink_sys_status_message(
             onboard_control_sensors_present=SENSORS,
             onboard_control_sensors_enabled=SENSORS,
-            onboard_control_sensors_health=SENSORS,
+            onboard_control_sensors_health=SENSORS_HEALTH,
             load=100,
             voltage_battery=int(s.battery.voltage_v * 1000),
             current_battery=int(s.battery.current_a * 100),
