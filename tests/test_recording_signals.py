@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -10,7 +11,10 @@ import time
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
+from uuv_hil.recording import Recorder, raise_on_sigterm
 from uuv_hil.recording.logfile import is_finalised, read_info, recover
 from uuv_hil.recording.synthetic import THESIS_VEHICLE
 
@@ -113,3 +117,28 @@ def test_sigterm_and_ctrl_c_leave_a_finalised_log(
     states = next(t.count for t in info.topics if t.topic == "/vehicle/state")
     assert states == len(lines)
     assert info.end_s == pytest.approx(lines[-1][0])
+
+
+@pytest.mark.parametrize(
+    ("sig", "raised"), [(signal.SIGTERM, SystemExit), (signal.SIGINT, KeyboardInterrupt)]
+)
+def test_a_signal_during_a_write_waits_for_the_record_to_be_whole(
+    tmp_path: Path, sig: int, raised: type[BaseException]
+) -> None:
+    recorder = Recorder(tmp_path / "x.mcap", scenario_name="x", metadata={}, attachments={})
+    add_message = recorder._writer.add_message
+
+    def signalled_mid_write(**record: object) -> None:
+        os.kill(os.getpid(), sig)  # its handler runs before the record is written
+        add_message(**record)
+
+    recorder._writer.add_message = signalled_mid_write
+    with pytest.raises(raised), raise_on_sigterm():
+        recorder.event(0.25, "info", "written whole")
+    recorder.close()
+    with (tmp_path / "x.mcap").open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        events = [
+            m.message for _, c, _, m in reader.iter_decoded_messages() if c.topic == "/events"
+        ]
+    assert events == ["written whole"]

@@ -205,9 +205,7 @@ class Recorder:
         configs: dict[str, str] = {}
         for name, data in attachments.items():
             now = time.time_ns()
-            media_type = (
-                "application/toml" if name.endswith(".toml") else "application/octet-stream"
-            )
+            media_type = _MEDIA_TYPES.get(Path(name).suffix, "application/octet-stream")
             self._writer.add_attachment(now, schemas.LOG_EPOCH_NS, name, media_type, data)
             try:
                 configs[name] = data.decode("utf-8")
@@ -219,7 +217,7 @@ class Recorder:
     def _write(self, topic: str, time_s: float, message: Message) -> None:
         log_ns = schemas.log_time_ns(time_s)
         channel = self._channels[topic]
-        with self._lock:
+        with self._lock, _signals_deferred():
             if self._closed:
                 raise RuntimeError(f"{self.path}: recorder is closed")
             if self._chunk_start_ns is None:
@@ -394,7 +392,7 @@ class Recorder:
 
     def close(self, summary: dict | None = None) -> None:
         """Write the `summary` metadata (if given), the MCAP summary and index; idempotent."""
-        with self._lock:
+        with self._lock, _signals_deferred():
             if self._closed:
                 return
             self._closed = True
@@ -425,21 +423,55 @@ def _summary_record(summary: dict) -> dict[str, str]:
     }
 
 
+class _SignalGuard(threading.local):
+    """Per thread: how deep inside a Recorder write it is, and the signal held back meanwhile."""
+
+    depth = 0
+    pending: BaseException | None = None
+
+
+_GUARD = _SignalGuard()
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold back the exception of a SIGTERM/Ctrl-C until the record being written is whole.
+
+    The mcap writer is pure Python: interrupted halfway, it would leave a torn record in the
+    chunk. The handlers installed by `raise_on_sigterm` queue their exception here instead.
+    """
+    _GUARD.depth += 1
+    try:
+        yield
+    finally:
+        _GUARD.depth -= 1
+        if not _GUARD.depth and _GUARD.pending is not None:
+            pending, _GUARD.pending = _GUARD.pending, None
+            raise pending
+
+
 @contextmanager
 def raise_on_sigterm() -> Iterator[None]:
-    """Turn SIGTERM into SystemExit(143) inside the block, so `finally` and `with` clean up.
+    """Inside the block, SIGTERM raises SystemExit(143) so `finally` and `with` clean up.
 
-    Only the main thread can install signal handlers; elsewhere this does nothing.
+    Ctrl-C still raises KeyboardInterrupt. Both wait for a Recorder write in progress to
+    finish, so the log is never torn. Only the main thread can install signal handlers;
+    elsewhere this does nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def _exit(signum: int, _frame: object) -> None:
-        raise SystemExit(128 + signum)
+    def _raise(signum: int, _frame: object) -> None:
+        exc = KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum)
+        if _GUARD.depth:
+            _GUARD.pending = exc
+            return
+        raise exc
 
-    previous = signal.signal(signal.SIGTERM, _exit)
+    previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
