@@ -10,6 +10,8 @@ from typing import Any
 
 from firmware_stub.config import ConfigError
 from firmware_stub.vehicle_math import DOF_NAMES
+from uuv_hil.hil import cli as hil_cli
+from uuv_hil.hil.lockstep import LockstepError
 from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.recorder import default_log_path, raise_on_sigterm
 from uuv_hil.recording.run_log import open_scenario_log
@@ -47,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default logs/<UTC timestamp>_<scenario>.mcap",
     )
     log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    hil_cli.add_arguments(p)
     p.set_defaults(func=main)
 
 
@@ -96,15 +99,15 @@ def log_path(args: argparse.Namespace, scenario: Scenario, several: bool) -> Pat
     return args.log
 
 
-def run_logged(scenario: Scenario, path: Path | None) -> dict[str, Any]:
+def run_logged(scenario: Scenario, path: Path | None, hil: hil_cli.HilRun) -> dict[str, Any]:
     """Run one scenario with its MCAP log, finalised however the run ends."""
     recorder = open_scenario_log(scenario, path)
     summary: dict[str, Any] | None = None
     try:
         with raise_on_sigterm():
-            summary = run_scenario(scenario, recorder)
+            summary = run_scenario(scenario, recorder, **hil.run_kwargs())
             summary["log"] = str(recorder.path)
-    except DivergenceError as exc:
+    except (DivergenceError, LockstepError) as exc:
         recorder.event(exc.time_s, "error", str(exc))
         raise
     finally:
@@ -114,15 +117,28 @@ def run_logged(scenario: Scenario, path: Path | None) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     scenarios = [load_scenario(path) for path in scenario_files(args.scenarios)]
+    hil = hil_cli.HilRun(args)
+    try:
+        return run_all(args, scenarios, hil)
+    finally:
+        hil.close()
+
+
+def run_all(args: argparse.Namespace, scenarios: list[Scenario], hil: hil_cli.HilRun) -> int:
+    """Run each scenario, print its result, write the summary file; the exit code."""
+    scenarios = [hil.scenario(scenario) for scenario in scenarios]
     summaries = []
     for scenario in scenarios:
         try:
             if args.no_log:
-                summary = run_scenario(scenario)
+                summary = run_scenario(scenario, **hil.run_kwargs())
             else:
-                summary = run_logged(scenario, log_path(args, scenario, len(scenarios) > 1))
+                summary = run_logged(scenario, log_path(args, scenario, len(scenarios) > 1), hil)
         except DivergenceError as exc:
             print(f"{scenario.path}: {exc}; reduce dt_s or check the vehicle", file=sys.stderr)
+            return 1
+        except LockstepError as exc:
+            print(f"{scenario.path}: {exc}", file=sys.stderr)
             return 1
         print(describe(summary), flush=True)
         if summary["log"]:

@@ -16,7 +16,7 @@ from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES
 from uuv_hil.model.current import CurrentModel
 from uuv_hil.model.dynamics import FIDELITIES
 
-TRANSPORTS = ("direct",)
+TRANSPORTS = ("mavlink-lockstep", "direct")  # the first is the default
 CONTROLLER_KINDS = ("open_loop", "pd")
 PD_OUTPUTS = ("wrench", "thrusters")
 THRUSTER_MODELS = ("realistic", "ideal")
@@ -96,7 +96,8 @@ def load_scenario(path: str | Path) -> Scenario:
     if abs(steps_per_tick - round(steps_per_tick)) > 1e-6 or round(steps_per_tick) < 1:
         raise top.error(
             "control_rate_hz",
-            f"the control period 1/{rate:g} s must be a whole number of physics steps dt_s = {dt:g}",
+            f"the control period 1/{rate:g} s must be a whole number of physics steps "
+            f"dt_s = {dt:g}",
         )
     initial = top.table("initial", {})
     eta0 = initial.vector("eta", 6, [0.0] * 6)
@@ -114,7 +115,7 @@ def load_scenario(path: str | Path) -> Scenario:
         dt_s=dt,
         control_rate_hz=rate,
         seed=top.integer("seed", 0, minimum=0),
-        transport=top.string("transport", "direct", choices=TRANSPORTS),
+        transport=top.string("transport", TRANSPORTS[0], choices=TRANSPORTS),
         eta0=eta0,
         nu0=nu0,
         current=_read_current(top),

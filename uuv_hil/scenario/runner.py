@@ -1,76 +1,43 @@
 """Run a scenario: plant and controller in a fixed-rate loop, then check the pass criteria.
 
 The loop is the same for every transport: each control tick the controller sees the state
-and answers with a command, then the plant advances one control period. The summary
-returned is the stable JSON document described in the README.
+and answers with a demand, then the plant advances one control period. With `direct` the
+control law is called in-process; with `mavlink-lockstep` the state and the answer cross
+real MAVLink frames (uuv_hil.hil.lockstep), to the same law in-process or to an external
+controller over a link. The summary returned is the stable JSON document in the README.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from contextlib import AbstractContextManager, nullcontext
+from dataclasses import replace
 from typing import Any, Protocol
 
 import numpy as np
 
-from firmware_stub.controller import PDController, Reference
-from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES
+from firmware_stub.control_law import ConstantThrust, ControlLaw, Demand, PDLaw
+from firmware_stub.controller import PDController
+from firmware_stub.hil import LockstepController
+from firmware_stub.mission import Mission
+from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, wrap_angle
+from uuv_hil.hil.links import InProcessLink, Link
+from uuv_hil.hil.lockstep import LockstepOptions, LockstepSession
 from uuv_hil.model.plant import Plant, VehicleState
 from uuv_hil.scenario.config import Check, Scenario
 
 
-@dataclass(frozen=True)
-class Command:
-    """One control tick's output: either thruster forces or an ideal body wrench."""
-
-    wrench: np.ndarray  # the demanded body wrench tau
-    thrust_n: np.ndarray  # per thruster (for an ideal-wrench controller: L^+ tau, for reference)
-    apply_wrench: bool = False  # True: tau goes straight to the body (thesis 5.3.3)
-    reference_eta: np.ndarray | None = None
-    error_eta: np.ndarray | None = None
-
-
-class Controller(Protocol):
-    def command(self, state: VehicleState) -> Command: ...
-
-
-class OpenLoop:
-    """Constant thruster forces (thesis 5.2, Table 5.1)."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.thrust_n = np.asarray(scenario.controller.thrust_n, dtype=float)
-        self.wrench = scenario.vehicle.L @ self.thrust_n
-
-    def command(self, state: VehicleState) -> Command:
-        return Command(wrench=self.wrench, thrust_n=self.thrust_n)
-
-
-class InProcessPD:
-    """The firmware_stub PD controller called directly, without MAVLink (transport direct)."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        c = scenario.controller
-        self.as_wrench = c.output == "wrench"
-        self.pd = PDController(
-            scenario.vehicle,
-            c.k1,
-            c.k2,
-            saturate=not self.as_wrench and scenario.thrusters != "ideal",
-        )
-        self.reference = Reference(eta=np.asarray(c.reference_eta, dtype=float))
-
-    def command(self, state: VehicleState) -> Command:
-        out = self.pd.update(state.eta, state.nu, self.reference)
-        return Command(
-            wrench=out.wrench,
-            thrust_n=out.thrust_n,
-            apply_wrench=self.as_wrench,
-            reference_eta=self.reference.eta,
-            error_eta=out.error,
-        )
-
-
-def build_controller(scenario: Scenario) -> Controller:
-    return OpenLoop(scenario) if scenario.controller.kind == "open_loop" else InProcessPD(scenario)
+def build_law(scenario: Scenario) -> ControlLaw:
+    """The scenario's controller as a firmware_stub control law (what the Pi would run)."""
+    c = scenario.controller
+    if c.kind == "open_loop":
+        return ConstantThrust(scenario.vehicle, c.thrust_n)
+    pd = PDController(
+        scenario.vehicle,
+        c.k1,
+        c.k2,
+        saturate=c.output != "wrench" and scenario.thrusters != "ideal",
+    )
+    return PDLaw(pd, Mission.hold(c.reference_eta), c.output)
 
 
 def build_plant(scenario: Scenario) -> Plant:
@@ -92,32 +59,96 @@ class Recorder(Protocol):
     def controller(
         self, time_s: float, reference_eta: Any, error_eta: Any, wrench: Any
     ) -> None: ...
+    def mavlink(self, time_s: float, direction: str, raw: bytes) -> None: ...
 
 
-def apply_command(plant: Plant, command: Command) -> None:
-    if command.apply_wrench:
-        plant.command_wrench(command.wrench)
-    else:
-        plant.command_thrust(command.thrust_n)
+class Commander(Protocol):
+    """Where a tick's demand comes from (one per transport)."""
+
+    def command(self, tick: int, state: VehicleState) -> Demand: ...
 
 
-def run_scenario(scenario: Scenario, recorder: Recorder | None = None) -> dict[str, Any]:
-    """Run in-process (transport `direct`) and return the summary document."""
+class DirectCommander:
+    """Transport `direct`: the control law called in-process, no MAVLink."""
+
+    def __init__(self, law: ControlLaw) -> None:
+        self.law = law
+
+    def command(self, tick: int, state: VehicleState) -> Demand:
+        return self.law.demand(state.time_s, state.eta, state.nu)
+
+
+class LockstepCommander:
+    """Transport `mavlink-lockstep`: one MAVLink exchange per tick (docs/lockstep.md).
+
+    The answer carries only thrusts or a wrench; the reference is the scenario's, and the
+    error is computed here from it, for the log.
+    """
+
+    def __init__(self, scenario: Scenario, session: LockstepSession) -> None:
+        self.session = session
+        self.rate_hz = scenario.control_rate_hz
+        c = scenario.controller
+        self.reference = None if c.reference_eta is None else np.asarray(c.reference_eta)
+
+    def command(self, tick: int, state: VehicleState) -> Demand:
+        demand = self.session.exchange(tick, state, round(tick * 1e6 / self.rate_hz))
+        if self.reference is None:
+            return demand
+        error = state.eta - self.reference
+        error[3:] = wrap_angle(error[3:])
+        return replace(demand, reference_eta=self.reference, error_eta=error)
+
+
+def lockstep_session(
+    scenario: Scenario,
+    link: Link | None,
+    options: LockstepOptions,
+    recorder: Recorder | None,
+) -> LockstepSession:
+    """A session over `link`, or to the scenario's own law in-process when link is None."""
+    link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
+    return LockstepSession(link, scenario.vehicle, options, recorder)
+
+
+def run_scenario(
+    scenario: Scenario,
+    recorder: Recorder | None = None,
+    *,
+    link: Link | None = None,
+    lockstep: LockstepOptions | None = None,
+) -> dict[str, Any]:
+    """Run with the scenario's transport and return the summary document.
+
+    link: for `mavlink-lockstep`, an external controller's link (None: the scenario's
+    controller runs in-process behind an in-memory pipe); lockstep: its timeouts.
+    """
     plant = build_plant(scenario)
-    controller = build_controller(scenario)
+    if scenario.transport == "mavlink-lockstep":
+        context: AbstractContextManager[Any] = lockstep_session(
+            scenario, link, lockstep or LockstepOptions(), recorder
+        )
+    else:
+        context = nullcontext()
     ticks = round(scenario.duration_s * scenario.control_rate_hz)
     trace = Trace()
-    first: Command | None = None
-    for _ in range(ticks):
-        state = plant.state()
-        command = controller.command(state)
-        if first is None:
-            first = command
-        apply_command(plant, command)
-        trace.add(state, command)
-        if recorder is not None:
-            record_tick(recorder, plant, state, command)
-        plant.advance(scenario.control_period_s)
+    first: Demand | None = None
+    with context as session:
+        commander: Commander = (
+            LockstepCommander(scenario, session)
+            if session is not None
+            else DirectCommander(build_law(scenario))
+        )
+        for tick in range(ticks):
+            state = plant.state()
+            demand = commander.command(tick, state)
+            if first is None:
+                first = demand
+            apply_demand(plant, demand)
+            trace.add(state, demand)
+            if recorder is not None:
+                record_tick(recorder, plant, state, demand)
+            plant.advance(scenario.control_period_s)
     final = plant.state()
     trace.add(final, None)
     if recorder is not None:
@@ -125,14 +156,21 @@ def run_scenario(scenario: Scenario, recorder: Recorder | None = None) -> dict[s
     return summarise(scenario, final, first, trace)
 
 
+def apply_demand(plant: Plant, demand: Demand) -> None:
+    if demand.apply_wrench:
+        plant.command_wrench(demand.wrench)
+    else:
+        plant.command_thrust(demand.thrust_n)
+
+
 def _pwm(plant: Plant, state: VehicleState) -> np.ndarray:
     return plant.vehicle.thrust_curve.pwm(state.thrust_commanded_n)
 
 
-def record_tick(recorder: Recorder, plant: Plant, state: VehicleState, command: Command) -> None:
+def record_tick(recorder: Recorder, plant: Plant, state: VehicleState, demand: Demand) -> None:
     recorder.state(state, _pwm(plant, state))
-    if command.reference_eta is not None:
-        recorder.controller(state.time_s, command.reference_eta, command.error_eta, command.wrench)
+    if demand.reference_eta is not None:
+        recorder.controller(state.time_s, demand.reference_eta, demand.error_eta, demand.wrench)
 
 
 class Trace:
@@ -144,16 +182,16 @@ class Trace:
         self.thrust: list[np.ndarray] = []
         self.reference: np.ndarray | None = None
 
-    def add(self, state: VehicleState, command: Command | None) -> None:
+    def add(self, state: VehicleState, demand: Demand | None) -> None:
         self.eta.append(state.eta)
         self.nu.append(state.nu)
-        if command is not None:
-            self.thrust.append(command.thrust_n)
-            if command.reference_eta is not None:
-                self.reference = command.reference_eta
+        if demand is not None:
+            self.thrust.append(demand.thrust_n)
+            if demand.reference_eta is not None:
+                self.reference = demand.reference_eta
 
 
-def quantity_value(quantity: str, final: VehicleState, first: Command, trace: Trace) -> float:
+def quantity_value(quantity: str, final: VehicleState, first: Demand, trace: Trace) -> float:
     """Evaluate a criterion quantity (see uuv_hil.scenario.config.QUANTITIES)."""
     parts = quantity.split(".")
     if quantity == "max_abs.thrust_n":
@@ -191,7 +229,7 @@ def evaluate_check(check: Check, value: float) -> dict[str, Any]:
 
 
 def summarise(
-    scenario: Scenario, final: VehicleState, first: Command | None, trace: Trace
+    scenario: Scenario, final: VehicleState, first: Demand | None, trace: Trace
 ) -> dict[str, Any]:
     if first is None:
         raise ValueError("a run needs at least one control tick")

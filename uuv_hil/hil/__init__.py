@@ -1,0 +1,1 @@
+"""Hardware-in-the-loop runs: the simulator side of the MAVLink lockstep handshake."""

@@ -1,0 +1,75 @@
+"""`uuv-hil run` options for lockstep HIL: transport, where the controller is, timeouts."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from typing import Any
+
+from uuv_hil.hil.links import DEFAULT_EXTERNAL_CONNECTION, UdpLink
+from uuv_hil.hil.lockstep import DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_TIMEOUT_S, LockstepOptions
+from uuv_hil.scenario.config import TRANSPORTS, Scenario
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--transport",
+        choices=TRANSPORTS,
+        help="override the scenarios' transport (their default: mavlink-lockstep)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("in-process", "external"),
+        default="in-process",
+        help="in-process: the scenario's firmware_stub controller behind an in-memory MAVLink "
+        "pipe; external: wait for a separate controller process (implies mavlink-lockstep)",
+    )
+    p.add_argument(
+        "--mavlink",
+        default=DEFAULT_EXTERNAL_CONNECTION,
+        metavar="CONN",
+        help=f"where to wait for an external controller (default {DEFAULT_EXTERNAL_CONNECTION})",
+    )
+    p.add_argument(
+        "--lockstep-timeout",
+        type=_positive,
+        default=DEFAULT_TIMEOUT_S,
+        metavar="S",
+        help=f"wall time to wait for each tick's answer (default {DEFAULT_TIMEOUT_S:g} s)",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=_positive,
+        default=DEFAULT_CONNECT_TIMEOUT_S,
+        metavar="S",
+        help="wall time to wait for a controller to connect and arm "
+        f"(default {DEFAULT_CONNECT_TIMEOUT_S:g} s)",
+    )
+
+
+class HilRun:
+    """What the options mean for each scenario run; owns the external link, if any."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.external = args.controller == "external"
+        self.transport = "mavlink-lockstep" if self.external else args.transport
+        self.options = LockstepOptions(args.lockstep_timeout, args.connect_timeout)
+        self.link = UdpLink(args.mavlink) if self.external else None
+
+    def scenario(self, scenario: Scenario) -> Scenario:
+        return replace(scenario, transport=self.transport) if self.transport else scenario
+
+    def run_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for `run_scenario`."""
+        return {"link": self.link, "lockstep": self.options}
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close()

@@ -1,0 +1,98 @@
+"""Byte links between the lockstep simulator and a controller: in-process or UDP.
+
+A link moves whole MAVLink frames. `receive(timeout_s)` returns the bytes that arrived
+within timeout_s, or None when nothing did; the in-process link answers synchronously,
+so for it "nothing yet" means "nothing ever" and it returns None at once.
+"""
+
+from __future__ import annotations
+
+import socket
+from typing import Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.config import ConfigError
+from firmware_stub.hil import CONTROLLER_COMPID, CONTROLLER_SYSID, LockstepController
+
+DEFAULT_EXTERNAL_CONNECTION = "udpin:127.0.0.1:14560"
+MAX_DATAGRAM = 65535
+
+
+class Link(Protocol):
+    def send(self, frame: bytes) -> None: ...
+    def receive(self, timeout_s: float) -> bytes | None: ...
+    def close(self) -> None: ...
+
+
+def frame_parser() -> mavlink.MAVLink:
+    """A MAVLink 2 parser that reports corrupt bytes as BAD_DATA instead of raising."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+class InProcessLink:
+    """An in-memory pipe to a `LockstepController`: frames go in, its encoded replies come out."""
+
+    def __init__(self, controller: LockstepController) -> None:
+        self.controller = controller
+        self._parser = frame_parser()
+        self._encoder = mavlink.MAVLink(None, CONTROLLER_SYSID, CONTROLLER_COMPID)
+        self._outbox: list[bytes] = []
+
+    def send(self, frame: bytes) -> None:
+        for msg in self._parser.parse_buffer(frame) or []:
+            self._outbox += [reply.pack(self._encoder) for reply in self.controller.receive(msg)]
+
+    def receive(self, timeout_s: float) -> bytes | None:
+        if not self._outbox:
+            return None
+        return self._outbox.pop(0)
+
+    def close(self) -> None:
+        self._outbox.clear()
+
+
+def _udp_address(connection: str) -> tuple[str, int]:
+    kind, _, rest = connection.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind not in ("udpin", "udp") or not host or not port.isdigit():
+        raise ConfigError(
+            "--mavlink", connection, "expected udpin:HOST:PORT (the simulator listens there)"
+        )
+    return host, int(port)
+
+
+class UdpLink:
+    """Listens on udpin:HOST:PORT and answers whoever sent the last datagram."""
+
+    def __init__(self, connection: str = DEFAULT_EXTERNAL_CONNECTION) -> None:
+        address = _udp_address(connection)
+        self.connection = connection
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._socket.bind(address)
+        except OSError as exc:
+            self._socket.close()
+            raise ConfigError("--mavlink", connection, f"cannot listen there ({exc})") from None
+        self.peer: tuple[str, int] | None = None
+
+    @property
+    def port(self) -> int:
+        return self._socket.getsockname()[1]
+
+    def send(self, frame: bytes) -> None:
+        if self.peer is not None:
+            self._socket.sendto(frame, self.peer)
+
+    def receive(self, timeout_s: float) -> bytes | None:
+        self._socket.settimeout(max(timeout_s, 1e-4))
+        try:
+            data, self.peer = self._socket.recvfrom(MAX_DATAGRAM)
+        except TimeoutError:
+            return None
+        return data
+
+    def close(self) -> None:
+        self._socket.close()

@@ -1,0 +1,262 @@
+"""The simulator side of the MAVLink lockstep handshake (docs/lockstep.md).
+
+Connect: the simulator (sysid 1, a SUBMARINE HEARTBEAT, disarmed) waits, within
+`connect_timeout_s` of wall time, for a controller's HEARTBEAT and an arm command, which
+it ACKs. Each control tick k it then sends LOCAL_POSITION_NED and HIL_STATE_QUATERNION
+(time_usec = round(t_k 1e6)), and a HEARTBEAT once per simulated second, and waits up to
+`timeout_s` for the HIL_ACTUATOR_CONTROLS whose time_usec echoes the tick; only then may
+the plant advance. Answers for other ticks are counted and dropped. A missing answer, a
+disarm or a dead link raise `LockstepError` naming the tick. Finish: a disarmed HEARTBEAT.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.control_law import Demand
+from firmware_stub.hil import decode_demand
+from firmware_stub.telemetry import EARTH_RADIUS_M
+from firmware_stub.vehicle import Vehicle
+from uuv_hil.hil.links import Link, frame_parser
+from uuv_hil.model.kinematics import rotation_from_quaternion
+from uuv_hil.model.plant import VehicleState
+
+Message = mavlink.MAVLink_message
+SYSID, COMPID = 1, 1
+HOME_LAT_LON_DEG = (36.9914, 35.3308)  # Adana, where the thesis vehicle was built
+DEFAULT_TIMEOUT_S = 5.0
+DEFAULT_CONNECT_TIMEOUT_S = 30.0
+HEARTBEAT_PERIOD_S = 1.0
+MODE_MANUAL = 19
+_BASE_MODE_DISARMED = 81  # custom mode + stabilize + manual input, as ArduSub
+_MG_PER_M_S2 = 1000.0 / 9.80665
+
+
+class LockstepError(RuntimeError):
+    """The controller did not keep step; the message names the tick and what went wrong."""
+
+    def __init__(self, message: str, time_s: float = 0.0) -> None:
+        super().__init__(message)
+        self.time_s = time_s
+
+
+class MavlinkLog(Protocol):
+    def mavlink(self, time_s: float, direction: str, raw: bytes) -> None: ...
+
+
+@dataclass(frozen=True)
+class LockstepOptions:
+    """How long to wait: for each tick's answer, and for a controller to connect and arm."""
+
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
+
+
+def _int16(value: float) -> int:
+    return int(np.clip(round(value), -32768, 32767))
+
+
+def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
+    """What the controller sees of one tick: position and velocity, then attitude and rates.
+
+    LOCAL_POSITION_NED carries x, y, z and the NED velocity as float32; HIL_STATE_QUATERNION
+    the quaternion and body rates (float32) and a coarser position (lat/lon 1e-7 deg, alt mm)
+    for controllers that read only it. It is the tick's last frame: the one to answer.
+    """
+    q = state.quaternion
+    v_ned = _velocity_ned(state)
+    lat0, lon0 = HOME_LAT_LON_DEG
+    lat = lat0 + math.degrees(state.eta[0] / EARTH_RADIUS_M)
+    lon = lon0 + math.degrees(state.eta[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+    accel_mg = state.nu_dot[:3] * _MG_PER_M_S2
+    return [
+        mavlink.MAVLink_local_position_ned_message(
+            time_usec // 1000, *(float(v) for v in state.eta[:3]), *(float(v) for v in v_ned)
+        ),
+        mavlink.MAVLink_hil_state_quaternion_message(
+            time_usec=time_usec,
+            attitude_quaternion=[float(c) for c in q],
+            rollspeed=float(state.nu[3]),
+            pitchspeed=float(state.nu[4]),
+            yawspeed=float(state.nu[5]),
+            lat=round(lat * 1e7),
+            lon=round(lon * 1e7),
+            alt=round(-state.eta[2] * 1000),
+            vx=_int16(v_ned[0] * 100),
+            vy=_int16(v_ned[1] * 100),
+            vz=_int16(v_ned[2] * 100),
+            ind_airspeed=0,
+            true_airspeed=0,
+            xacc=_int16(accel_mg[0]),
+            yacc=_int16(accel_mg[1]),
+            zacc=_int16(accel_mg[2]),
+        ),
+    ]
+
+
+def _velocity_ned(state: VehicleState) -> np.ndarray:
+    return rotation_from_quaternion(state.quaternion) @ state.nu[:3]
+
+
+class LockstepSession:
+    """One run's handshake over a link: connect, one exchange per tick, finish."""
+
+    def __init__(
+        self,
+        link: Link,
+        vehicle: Vehicle,
+        options: LockstepOptions = LockstepOptions(),
+        log: MavlinkLog | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.link = link
+        self.vehicle = vehicle
+        self.options = options
+        self.log = log
+        self.clock = clock
+        self.armed = False
+        self.custom_mode = MODE_MANUAL
+        self.stale_answers = 0
+        self._last_stale_usec = 0
+        self.time_s = 0.0
+        self._encoder = mavlink.MAVLink(None, SYSID, COMPID)
+        self._parser = frame_parser()
+        self._next_heartbeat_s = 0.0
+        self._controller: tuple[int, int] | None = None
+
+    # ------------------------------------------------------------------ phases
+
+    def __enter__(self) -> LockstepSession:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.finish()
+
+    def connect(self) -> None:
+        """Wait for a controller to send its HEARTBEAT and arm the vehicle."""
+        deadline = self.clock() + self.options.connect_timeout_s
+        next_heartbeat = self.clock()
+        while not self.armed:
+            now = self.clock()
+            if now >= deadline:
+                heard = (
+                    f"heard controller {self._controller[0]}/{self._controller[1]}, "
+                    "but it never armed"
+                    if self._controller
+                    else "no controller HEARTBEAT arrived"
+                )
+                raise LockstepError(
+                    f"lockstep: no controller connected within "
+                    f"{self.options.connect_timeout_s:g} s ({heard})"
+                )
+            if now >= next_heartbeat:
+                self._send(self._heartbeat())
+                next_heartbeat = now + HEARTBEAT_PERIOD_S
+            data = self.link.receive(min(deadline, next_heartbeat) - now)
+            if data is not None:
+                self._handle_all(data, tick=None)
+
+    def exchange(self, tick: int, state: VehicleState, time_usec: int) -> Demand:
+        """Send tick `tick`'s state and return the controller's answer for it."""
+        self.time_s = state.time_s
+        if state.time_s >= self._next_heartbeat_s:
+            self._send(self._heartbeat())
+            self._next_heartbeat_s += HEARTBEAT_PERIOD_S
+        for msg in state_messages(state, time_usec):
+            self._send(msg)
+        deadline = self.clock() + self.options.timeout_s
+        while True:
+            data = self.link.receive(deadline - self.clock())
+            if data is None:
+                raise LockstepError(self._missing(tick, time_usec), self.time_s)
+            for msg in self._handle_all(data, tick):
+                if msg.time_usec == time_usec:
+                    return decode_demand(msg, self.vehicle)
+                self.stale_answers += 1
+                self._last_stale_usec = msg.time_usec
+
+    def finish(self) -> None:
+        """Tell the controller the run is over: the vehicle disarms."""
+        self.armed = False
+        self._send(self._heartbeat())
+
+    # ------------------------------------------------------------------ messages
+
+    def _missing(self, tick: int, time_usec: int) -> str:
+        text = (
+            f"lockstep: no HIL_ACTUATOR_CONTROLS for tick {tick} (t = {time_usec * 1e-6:.6f} s, "
+            f"time_usec {time_usec}) within {self.options.timeout_s:g} s"
+        )
+        if self.stale_answers:
+            text += (
+                f"; {self.stale_answers} answers echoed other ticks "
+                f"(last time_usec {self._last_stale_usec})"
+            )
+        return text
+
+    def _handle_all(self, data: bytes, tick: int | None) -> list[Message]:
+        """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them."""
+        self._log("to_vehicle", data)
+        answers = []
+        for msg in self._parser.parse_buffer(data) or []:
+            kind = msg.get_type()
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                answers.append(msg)
+            elif kind == "HEARTBEAT" and self._controller is None:
+                self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
+                self._send(self._heartbeat())
+            elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+                self._command(msg, tick)
+        return answers
+
+    def _command(self, msg: Message, tick: int | None) -> None:
+        result = mavlink.MAV_RESULT_ACCEPTED
+        if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 0 and tick is not None:
+                raise LockstepError(
+                    f"lockstep: the controller disarmed the vehicle at tick {tick}", self.time_s
+                )
+            was_armed, self.armed = self.armed, msg.param1 == 1
+            self._send(self._ack(msg, result))
+            if self.armed != was_armed:
+                self._send(self._heartbeat())
+            return
+        if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+            self.custom_mode = int(msg.param2)
+        else:
+            result = mavlink.MAV_RESULT_UNSUPPORTED
+        self._send(self._ack(msg, result))
+
+    def _heartbeat(self) -> Message:
+        armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+        return mavlink.MAVLink_heartbeat_message(
+            type=mavlink.MAV_TYPE_SUBMARINE,
+            autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode=_BASE_MODE_DISARMED | armed,
+            custom_mode=self.custom_mode,
+            system_status=mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY,
+            mavlink_version=3,
+        )
+
+    @staticmethod
+    def _ack(msg: Message, result: int) -> Message:
+        """COMMAND_ACK: command, result, progress 0, result_param2 0, to the sender."""
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        return mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, *sender)
+
+    def _send(self, msg: Message) -> None:
+        frame = msg.pack(self._encoder)
+        self._log("from_vehicle", frame)
+        self.link.send(frame)
+
+    def _log(self, direction: str, raw: bytes) -> None:
+        if self.log is not None:
+            self.log.mavlink(self.time_s, direction, raw)
