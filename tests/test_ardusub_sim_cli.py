@@ -42,26 +42,21 @@ def test_bad_input_is_one_line_exit_2(args, problem):
     assert len(lines) == 1 and problem in lines[0] and "Traceback" not in result.stderr
 
 
-def test_sim_serves_a_pymavlink_client_and_stops_after_duration():
-    port = free_udp_port()
-    sim = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uuv_hil",
-            "sim",
-            "--vehicle",
-            str(CONFIGS / "bluerov2.toml"),
-            "--mavlink",
-            f"udpin:127.0.0.1:{port}",
-            "--duration",
-            "4",
-        ],
+def start_sim(vehicle: str, *args: str) -> subprocess.Popen:
+    """`uuv-hil sim --vehicle configs/vehicles/VEHICLE.toml ARGS` in the background."""
+    config = str(CONFIGS / f"{vehicle}.toml")
+    return subprocess.Popen(
+        [sys.executable, "-m", "uuv_hil", "sim", "--vehicle", config, *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def test_sim_serves_a_pymavlink_client_and_stops_after_duration():
+    port = free_udp_port()
+    sim = start_sim("bluerov2", "--mavlink", f"udpin:127.0.0.1:{port}", "--duration", "4")
     client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
     try:
         beat = wait_for(client, lambda m: m.get_type() == "HEARTBEAT", poke=True)
@@ -111,26 +106,15 @@ class Output:
 @pytest.mark.timeout(150)
 def test_mavproxy_drives_the_vehicle_forward(tmp_path):
     gcs_port, companion_port = free_udp_port(), free_udp_port()
-    sim = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uuv_hil",
-            "sim",
-            "--vehicle",
-            str(CONFIGS / "bluerov2_heavy.toml"),
-            "--mavlink",
-            f"udpout:127.0.0.1:{gcs_port}",
-            "--mavlink",
-            f"udpin:127.0.0.1:{companion_port}",
-            "--position-estimate",
-            "--duration",
-            "120",
-        ],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+    sim = start_sim(
+        "bluerov2_heavy",
+        "--mavlink",
+        f"udpout:127.0.0.1:{gcs_port}",
+        "--mavlink",
+        f"udpin:127.0.0.1:{companion_port}",
+        "--position-estimate",
+        "--duration",
+        "120",
     )
     mavproxy = str(MAVPROXY if MAVPROXY.exists() else shutil.which("mavproxy.py"))
     assert Path(mavproxy).exists(), "install the test extra: pip install -e '.[test]'"
