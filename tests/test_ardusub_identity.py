@@ -113,3 +113,10 @@ def test_commands_for_another_system_are_ignored(make_harness):
 def test_unknown_command_is_unsupported(make_harness):
     h = make_harness()
     assert h.command(mavlink.MAV_CMD_NAV_TAKEOFF)[0] == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_arm_with_other_param1_is_unsupported(make_harness):
+    h = make_harness()
+    h.advance(1.5)
+    result = h.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.5)[0]
+    assert result == mavlink.MAV_RESULT_UNSUPPORTED and not h.vehicle.armed

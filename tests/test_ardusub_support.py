@@ -49,11 +49,11 @@ class Harness:
         plant = Plant(vehicle, dt_s=dt_s, eta0=eta0)
         self.vehicle = ArduSubVehicle(vehicle, plant=plant, **vehicle_kwargs)
         self.frames: list[tuple[str, bytes, float]] = []
-        port = free_udp_port()
-        self.link = UdpLink(0, f"udpin:127.0.0.1:{port}", on_frame=self._record)
+        self.port = free_udp_port()
+        self.link = UdpLink(0, f"udpin:127.0.0.1:{self.port}", on_frame=self._record)
         self.router = Router(self.vehicle, [self.link])
         self.client = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=client_sysid, source_component=190
+            f"udpout:127.0.0.1:{self.port}", source_system=client_sysid, source_component=190
         )
         self.now_s = 0.0
         self.send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))

@@ -388,7 +388,7 @@ class ArduSubVehicle:
         if msg.param1 == 0:
             self.disarm()
             return mavlink.MAV_RESULT_ACCEPTED, []
-        return mavlink.MAV_RESULT_DENIED, []
+        return mavlink.MAV_RESULT_UNSUPPORTED, []  # GCS_Common: neither 1 nor 0
 
     def _cmd_do_set_mode(self, msg: Message, link_id: int, now_s: float) -> tuple[int, Outgoing]:
         if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
