@@ -217,7 +217,7 @@ class Recorder:
     def _write(self, topic: str, time_s: float, message: Message) -> None:
         log_ns = schemas.log_time_ns(time_s)
         channel = self._channels[topic]
-        with self._lock, _signals_deferred():
+        with self._lock, _GUARD:
             if self._closed:
                 raise RuntimeError(f"{self.path}: recorder is closed")
             if self._chunk_start_ns is None:
@@ -392,7 +392,7 @@ class Recorder:
 
     def close(self, summary: dict | None = None) -> None:
         """Write the `summary` metadata (if given), the MCAP summary and index; idempotent."""
-        with self._lock, _signals_deferred():
+        with self._lock, _GUARD:
             if self._closed:
                 return
             self._closed = True
@@ -424,30 +424,27 @@ def _summary_record(summary: dict) -> dict[str, str]:
 
 
 class _SignalGuard(threading.local):
-    """Per thread: how deep inside a Recorder write it is, and the signal held back meanwhile."""
+    """Holds back the exception of a SIGTERM/Ctrl-C until the record being written is whole.
+
+    The mcap writer is pure Python: interrupted halfway, it would leave a torn record in the
+    chunk. Inside `with _GUARD:` (per thread, nestable) the handlers installed by
+    `raise_on_sigterm` queue their exception, raised when the outermost block ends.
+    """
 
     depth = 0
     pending: BaseException | None = None
 
+    def __enter__(self) -> None:
+        self.depth += 1
+
+    def __exit__(self, *exc: object) -> None:
+        self.depth -= 1
+        if not self.depth and self.pending is not None:
+            pending, self.pending = self.pending, None
+            raise pending
+
 
 _GUARD = _SignalGuard()
-
-
-@contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Hold back the exception of a SIGTERM/Ctrl-C until the record being written is whole.
-
-    The mcap writer is pure Python: interrupted halfway, it would leave a torn record in the
-    chunk. The handlers installed by `raise_on_sigterm` queue their exception here instead.
-    """
-    _GUARD.depth += 1
-    try:
-        yield
-    finally:
-        _GUARD.depth -= 1
-        if not _GUARD.depth and _GUARD.pending is not None:
-            pending, _GUARD.pending = _GUARD.pending, None
-            raise pending
 
 
 @contextmanager
