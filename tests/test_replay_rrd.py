@@ -13,6 +13,7 @@ import rerun as rr
 from mcap.reader import make_reader
 from rerun.chunk import McapReader, RrdReader
 
+from firmware_stub.config import ConfigError
 from firmware_stub.vehicle import load_vehicle
 from tests.test_recording_cli import uuv_hil_fixture  # noqa: F401  (the `uuv_hil` fixture)
 from uuv_hil.model.plant import Plant
@@ -171,3 +172,11 @@ def test_live_viewer_sends_the_same_entities(tmp_path: Path) -> None:
     np.testing.assert_array_equal([v[0] for v in surge], [s.eta[0] for s in states])
     _, texts = temporal(rrd, "/events", "TextLog:text")
     assert [t[0] for t in texts] == ["almost done", "run PASSED"]
+
+
+def test_live_viewer_without_display_refuses_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(rr.RecordingStream, "spawn", None)  # calling it would fail loudly
+    with pytest.raises(ConfigError, match="no display"):
+        LiveViewer(load_vehicle(THESIS_VEHICLE), spawn=True)
