@@ -6,6 +6,7 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.test_ardusub_support import make_harness, of_type  # noqa: F401
+from uuv_hil.ardusub.modes import Mode
 
 STEP_S = 0.01
 
@@ -70,3 +71,21 @@ def test_heartbeat_from_other_system_does_not_feed_the_gcs_failsafe(make_harness
     h = make_harness(client_sysid=42)
     h.advance(10.0)
     assert h.vehicle.failsafes.last_gcs_heartbeat_s is None and not h.vehicle.failsafes.gcs
+
+
+def test_gcs_failsafe_depth_hold_action_and_warning_while_disarmed(make_harness):
+    h = make_harness(depth_m=2.0)
+    for param, value in ((b"FS_PILOT_INPUT", 0), (b"FS_GCS_ENABLE", 3)):
+        h.send(mavlink.MAVLink_param_set_message(1, 1, param, value, 0))
+    h.advance(1.5)
+    h.arm()
+    messages = h.advance(5.0)
+    assert "MYGCS: 255, heartbeat lost" in texts(messages)
+    assert h.vehicle.armed and h.vehicle.mode == Mode.ALT_HOLD
+    assert h.latest("HEARTBEAT", 1.1).system_status == mavlink.MAV_STATE_CRITICAL
+    # Disarmed, a lost GCS only warns (every 30 s) and raises no failsafe.
+    quiet = make_harness()
+    quiet.send(mavlink.MAVLink_param_set_message(1, 1, b"FS_PILOT_INPUT", 0, 0))
+    messages = quiet.advance(40.0, step_s=0.1)
+    assert texts(messages).count("MYGCS: 255, heartbeat lost") == 2
+    assert not quiet.vehicle.failsafes.active

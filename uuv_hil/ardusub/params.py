@@ -79,7 +79,7 @@ def param_specs(vehicle: Vehicle) -> list[ParamSpec]:
         ParamSpec("ARMING_CHECK", 1, 0, 1, integer=True),
         ParamSpec("FS_PILOT_INPUT", 2, 0, 2, integer=True),
         ParamSpec("FS_PILOT_TIMEOUT", 3.0, 0.1, 3.0),
-        ParamSpec("FS_GCS_ENABLE", 2, 0, 2, integer=True),
+        ParamSpec("FS_GCS_ENABLE", 2, 0, 4, integer=True),
         ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0),
         ParamSpec("BARO_SPEC_GRAV", 1.0, 0.98, 1.05),
         ParamSpec("JS_GAIN_DEFAULT", 0.5, 0.1, 1.0),

@@ -291,10 +291,11 @@ class ArduSubVehicle:
                 self._apply_failsafe(action)
 
     def _apply_failsafe(self, action: FailsafeAction) -> None:
-        self.statustext(mavlink.MAV_SEVERITY_CRITICAL, action.text)
+        if action.text:
+            self.statustext(action.severity, action.text)
         if action.neutral_controls:
             self.pilot.set_neutral_controls()
-        if action.disarm:
+        if action.disarm or (action.mode is not None and not self.set_mode(action.mode)):
             self.disarm()
 
     # ----------------------------------------------------------------- helpers
