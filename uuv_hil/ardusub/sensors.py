@@ -58,6 +58,10 @@ class Sensors:
         hydrostatic = PA_PER_M_FRESH * self.water_specific_gravity * max(depth_m, 0.0)
         return SURFACE_PRESSURE_PA + hydrostatic + self.rng.normal(0.0, self.noise.pressure_pa)
 
+    def internal_pressure_pa(self) -> float:
+        """The flight controller's own barometer, in the dry enclosure at surface pressure."""
+        return SURFACE_PRESSURE_PA + self.rng.normal(0.0, self.noise.pressure_pa)
+
     @staticmethod
     def depth_from_pressure(pressure_pa: float, spec_grav: float) -> float:
         """ArduSub's depth estimate (m, negative underwater) with BARO_SPEC_GRAV."""

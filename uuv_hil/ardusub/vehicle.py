@@ -30,7 +30,7 @@ from uuv_hil.ardusub.params import (
     param_specs,
 )
 from uuv_hil.ardusub.pilot_input import PilotInput
-from uuv_hil.ardusub.sensors import SURFACE_PRESSURE_PA, Home, Sensors
+from uuv_hil.ardusub.sensors import Home, Sensors
 from uuv_hil.ardusub.streams import LinkStreams, groups_for_stream_id, stream_param
 from uuv_hil.model.kinematics import euler_from_quaternion, rotation_from_quaternion
 from uuv_hil.model.plant import Plant
@@ -40,7 +40,7 @@ Outgoing = list[tuple[int | None, Message]]
 
 SYSID, COMPID = 1, 1
 CONTROL_RATE_HZ = 400.0
-FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC = 2989, 21196
+FORCE_ARM_MAGIC = 2989  # skips PreArm checks; disarming is never refused, so 21196 needs nothing
 AHRS_SETTLE_S = 1.0  # PreArm refuses until the attitude estimate has settled after boot
 ATTITUDE_TARGET_HOLD_S = 5.0  # SET_ATTITUDE_TARGET overrides the pilot this long
 HIL_CONTROLS_TIMEOUT_S = 0.5  # HIL_ACTUATOR_CONTROLS drive the thrusters this long
@@ -55,7 +55,10 @@ class _HilControls:
 
 
 class ArduSubVehicle:
-    """A `Plant` behind ArduSub's MAVLink interface: modes, arming, pilot input, streams."""
+    """A `Plant` behind ArduSub's MAVLink interface: modes, arming, pilot input, streams.
+
+    Pass `plant` to start from a chosen state (its dt_s then overrides `dt_s`).
+    """
 
     def __init__(
         self,
@@ -154,7 +157,7 @@ class ArduSubVehicle:
             pilot_gain=self._pilot_gain,
             depth_m=-Sensors.depth_from_pressure(bar30, self.params["BARO_SPEC_GRAV"]),
             bar30_pa=bar30,
-            internal_baro_pa=SURFACE_PRESSURE_PA + self.sensors.rng.normal(0.0, 5.0),
+            internal_baro_pa=self.sensors.internal_pressure_pa(),
             imu=imu,
             lat_lon_deg=truth if self.has_position else self.sensors.lat_lon_deg(0.0, 0.0),
             truth_lat_lon_deg=truth,
