@@ -73,3 +73,27 @@ def test_memory_link_behaves_like_udp():
     assert of_type(received, "TIMESYNC")[0].ts1 == 5
     assert of_type(received, "HEARTBEAT")
     assert vehicle.comm_errors == 1
+
+
+def test_non_finite_values_are_refused_or_ignored(make_harness):
+    h = make_harness(depth_m=2.0)
+    nan = float("nan")
+    denied = mavlink.MAV_RESULT_DENIED
+    assert h.command(mavlink.MAV_CMD_DO_SET_MODE, 1, nan)[0] == denied
+    assert h.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, nan, 1000)[0] == denied
+    assert h.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 30, nan)[0] == denied
+    assert h.command(mavlink.MAV_CMD_REQUEST_MESSAGE, float("inf"))[0] == denied
+    h.advance(1.5)
+    h.rc(ch3=1500)
+    h.set_mode(2)
+    h.arm()
+    h.send(mavlink.MAVLink_hil_actuator_controls_message(0, [nan] * 16, 128, 0))
+    h.send(mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 64, [nan] * 4, 0, 0, 0, 0))
+    h.send(
+        mavlink.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, 5, 3579, 0, 0, nan, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+    )
+    h.advance(1.0)
+    assert h.vehicle.armed and ping(h)
+    assert abs(h.vehicle.depth_hold.target_depth_m - 2.0) < 0.2

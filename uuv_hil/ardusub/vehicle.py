@@ -395,16 +395,17 @@ class ArduSubVehicle:
         return mavlink.MAV_RESULT_UNSUPPORTED, []  # GCS_Common: neither 1 nor 0
 
     def _cmd_do_set_mode(self, msg: Message, link_id: int, now_s: float) -> tuple[int, Outgoing]:
-        if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        flags, number = _whole(msg.param1), _whole(msg.param2)
+        if flags is None or number is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mavlink.MAV_RESULT_DENIED, []
-        ok = self.set_mode(int(msg.param2))
+        ok = self.set_mode(number)
         return (mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED), []
 
     def _cmd_set_message_interval(
         self, msg: Message, link_id: int, now_s: float
     ) -> tuple[int, Outgoing]:
-        msg_id = int(msg.param1)
-        if msg_id not in telemetry.BUILDERS or msg.param3 != 0:
+        msg_id = _whole(msg.param1)
+        if msg_id not in telemetry.BUILDERS or msg.param3 != 0 or not math.isfinite(msg.param2):
             return mavlink.MAV_RESULT_DENIED, []
         self.links[link_id].set_interval(msg_id, msg.param2)
         return mavlink.MAV_RESULT_ACCEPTED, []
@@ -412,7 +413,7 @@ class ArduSubVehicle:
     def _cmd_get_message_interval(
         self, msg: Message, link_id: int, now_s: float
     ) -> tuple[int, Outgoing]:
-        msg_id = int(msg.param1)
+        msg_id = _whole(msg.param1)
         if msg_id not in telemetry.BUILDERS:
             return mavlink.MAV_RESULT_DENIED, []
         interval = self.links[link_id].interval_s(msg_id)
@@ -423,7 +424,7 @@ class ArduSubVehicle:
     def _cmd_request_message(
         self, msg: Message, link_id: int, now_s: float
     ) -> tuple[int, Outgoing]:
-        msg_id = int(msg.param1)
+        msg_id = _whole(msg.param1)
         if msg.command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             msg_id = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         if msg_id not in telemetry.BUILDERS:
@@ -480,7 +481,8 @@ class ArduSubVehicle:
         if not self.armed:
             return []
         n = self.vehicle.n_thrusters
-        controls = np.clip(np.asarray(msg.controls[:n], dtype=float), -1.0, 1.0)
+        # NaN marks an unused actuator in PX4's HIL interface: no thrust.
+        controls = np.clip(np.nan_to_num(np.asarray(msg.controls[:n], dtype=float)), -1.0, 1.0)
         limits = np.where(controls >= 0, self.vehicle.max_forward_n, self.vehicle.max_reverse_n)
         self._hil = _HilControls(thrust_n=controls * limits, received_s=now_s)
         self.pilot.last_input_s = now_s
@@ -489,17 +491,19 @@ class ArduSubVehicle:
     def _on_set_position_target_global_int(
         self, msg: Message, link_id: int, now_s: float
     ) -> Outgoing:
-        if (
-            self.mode == Mode.ALT_HOLD
-            and not msg.type_mask & mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
-        ):
+        z_used = not msg.type_mask & mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        if self.mode == Mode.ALT_HOLD and z_used and math.isfinite(msg.alt):
             self.depth_hold.target_depth_m = -float(msg.alt)
         return []
 
     def _on_set_attitude_target(self, msg: Message, link_id: int, now_s: float) -> Outgoing:
         ignore = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+        q = np.asarray(msg.q, dtype=float)
+        norm = float(np.linalg.norm(q))
+        if not math.isfinite(norm) or norm < 0.5:
+            return []
         if self.mode == Mode.ALT_HOLD and not msg.type_mask & ignore:
-            self.attitude_hold.target_rad = euler_from_quaternion(np.asarray(msg.q, dtype=float))
+            self.attitude_hold.target_rad = euler_from_quaternion(q / norm)
             self._attitude_target_until_s = now_s + ATTITUDE_TARGET_HOLD_S
         return []
 
@@ -528,6 +532,11 @@ class ArduSubVehicle:
         mavlink.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
         mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_request_message,
     }
+
+
+def _whole(value: float) -> int | None:
+    """A command parameter as an integer; None when it is NaN or infinite."""
+    return int(value) if math.isfinite(value) else None
 
 
 def _param_name(param_id: str | bytes) -> str:
