@@ -28,6 +28,8 @@ MAX_LAG_S = 0.2  # if the plant falls further behind the wall clock, simulated t
 MAX_DT_S = 0.05
 
 Runner = Callable[[Router, float | None], None]
+# Timing modes: flag -> help; RUNNERS (below run_realtime) maps each to its loop.
+TIMING_FLAGS = {"realtime": "advance simulated time with the wall clock (default)"}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "MAVProxy, pymavlink scripts, companion controllers) until Ctrl-C or --duration. "
         f"Default endpoints: {' and '.join(DEFAULT_ENDPOINTS)}.",
     )
-    p.add_argument("--vehicle", required=True, type=Path, metavar="NAME.toml")
+    p.add_argument(
+        "--vehicle", required=True, type=Path, metavar="NAME.toml", help="vehicle config file"
+    )
     p.add_argument(
         "--mavlink",
         action="append",
@@ -117,7 +121,6 @@ def run_realtime(router: Router, duration_s: float | None) -> None:
         time.sleep(max(0.0, TICK_S - (time.monotonic() - start - slipped_s - now_s)))
 
 
-TIMING_FLAGS = {"realtime": "advance simulated time with the wall clock (default)"}
 RUNNERS: dict[str, Runner] = {"realtime": run_realtime}
 
 
