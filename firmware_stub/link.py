@@ -1,0 +1,151 @@
+"""The controller's MAVLink connection to a vehicle (ArduSub or `uuv-hil sim`), via pymavlink.
+
+Only what ArduSub offers is used: HEARTBEAT, MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM,
+MAV_CMD_SET_MESSAGE_INTERVAL, telemetry, and RC_CHANNELS_OVERRIDE (or, for the simulator,
+HIL_ACTUATOR_CONTROLS). The controller is sysid 255, compid 191, a GCS-type peer.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire protocol
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.hil import (
+    CONTROLLER_COMPID,
+    CONTROLLER_SYSID,
+    arm_command,
+    command_long,
+    controller_heartbeat,
+    is_vehicle_heartbeat,
+)
+
+Message = mavlink.MAVLink_message
+HEARTBEAT_PERIOD_S = 1.0
+COMMAND_RETRY_S = 1.0
+MODE_MANUAL = 19
+TELEMETRY = (
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+)
+
+
+class LinkError(Exception):
+    """The vehicle did not do what was asked (no heartbeat, arming refused): one line."""
+
+
+class VehicleLink:
+    """One pymavlink connection, a heartbeat of our own, commands that wait for their ACK."""
+
+    def __init__(self, connection: str, clock: Callable[[], float] = time.monotonic) -> None:
+        self.connection = connection
+        self.clock = clock
+        self.master = mavutil.mavlink_connection(
+            connection,
+            source_system=CONTROLLER_SYSID,
+            source_component=CONTROLLER_COMPID,
+            dialect="ardupilotmega",  # MAVLink 2 with MAVLINK20 set
+        )
+        self.target_system = 1
+        self.vehicle_armed = False
+        self.last_vehicle_heartbeat_s = -float("inf")
+        self.statustext = ""
+        self._next_heartbeat_s = -float("inf")
+
+    def send(self, msg: Message) -> None:
+        self.master.mav.send(msg)
+
+    def poll(self, timeout_s: float) -> list[Message]:
+        """Messages from the vehicle: waits up to timeout_s for the first, then drains."""
+        self.heartbeat_if_due()
+        first = self.master.recv_match(blocking=True, timeout=max(timeout_s, 1e-3))
+        msgs = [first] if first is not None else []
+        while (msg := self.master.recv_match(blocking=False)) is not None:
+            msgs.append(msg)
+        return [m for m in msgs if self._note(m)]
+
+    def _note(self, msg: Message) -> bool:
+        """Track the vehicle's heartbeat, arming and STATUSTEXT; False for other senders."""
+        if msg.get_type() == "BAD_DATA":
+            return False
+        if is_vehicle_heartbeat(msg):
+            self.target_system = msg.get_srcSystem()
+            self.vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.last_vehicle_heartbeat_s = self.clock()
+        elif msg.get_type() == "STATUSTEXT":
+            self.statustext = msg.text
+        return msg.get_srcSystem() == self.target_system
+
+    def heartbeat_if_due(self) -> None:
+        now = self.clock()
+        if now >= self._next_heartbeat_s:
+            self.send(controller_heartbeat())
+            self._next_heartbeat_s = now + HEARTBEAT_PERIOD_S
+
+    def wait_vehicle(self, timeout_s: float) -> None:
+        """Block until a vehicle HEARTBEAT arrives (ours goes out meanwhile)."""
+        deadline = self.clock() + timeout_s
+        while self.last_vehicle_heartbeat_s == -float("inf"):
+            if self.clock() >= deadline:
+                raise LinkError(f"no vehicle HEARTBEAT on {self.connection} within {timeout_s:g} s")
+            self.poll(min(0.2, deadline - self.clock()))
+
+    def command(self, msg: Message, timeout_s: float) -> int:
+        """Send a COMMAND_LONG (again every second) until its COMMAND_ACK; the result."""
+        deadline = self.clock() + timeout_s
+        while self.clock() < deadline:
+            self.send(msg)
+            resend = min(deadline, self.clock() + COMMAND_RETRY_S)
+            while self.clock() < resend:
+                for reply in self.poll(resend - self.clock()):
+                    if reply.get_type() == "COMMAND_ACK" and reply.command == msg.command:
+                        return int(reply.result)
+        raise LinkError(f"no COMMAND_ACK for command {msg.command} within {timeout_s:g} s")
+
+    def set_mode(self, custom_mode: int, timeout_s: float = 5.0) -> None:
+        msg = command_long(
+            self.target_system,
+            mavlink.MAV_CMD_DO_SET_MODE,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            custom_mode,
+        )
+        if self.command(msg, timeout_s) != mavlink.MAV_RESULT_ACCEPTED:
+            raise LinkError(f"the vehicle refused mode {custom_mode} ({self.statustext or '?'})")
+
+    def arm(self, timeout_s: float = 15.0) -> None:
+        """Arm, retrying while PreArm checks fail (an AHRS settles in about a second)."""
+        deadline = self.clock() + timeout_s
+        while self.command(arm_command(self.target_system), timeout_s) != (
+            mavlink.MAV_RESULT_ACCEPTED
+        ):
+            if self.clock() >= deadline:
+                raise LinkError(f"the vehicle refused to arm ({self.statustext or '?'})")
+            self.poll(COMMAND_RETRY_S)
+        self.vehicle_armed = True  # its next HEARTBEAT will say so too
+
+    def disarm(self, timeout_s: float = 2.0) -> bool:
+        """Disarm; False when the vehicle did not acknowledge in time."""
+        try:
+            result = self.command(arm_command(self.target_system, arm=False), timeout_s)
+        except LinkError:
+            return False
+        return result == mavlink.MAV_RESULT_ACCEPTED
+
+    def request_telemetry(self, rate_hz: float) -> None:
+        """Ask for the state messages at rate_hz (a real ArduSub denies HIL_STATE_QUATERNION)."""
+        for msg_id in TELEMETRY:
+            self.send(
+                command_long(
+                    self.target_system, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz
+                )
+            )
+
+    def close(self) -> None:
+        self.master.close()
