@@ -136,11 +136,14 @@ def run_all(args: argparse.Namespace, scenarios: list[Scenario], hil: hil_cli.Hi
                 summary = run_logged(scenario, log_path(args, scenario, len(scenarios) > 1), hil)
         except DivergenceError as exc:
             print(f"{scenario.path}: {exc}; reduce dt_s or check the vehicle", file=sys.stderr)
+            hil.report_error(scenario, exc)
             return 1
         except LockstepError as exc:
             print(f"{scenario.path}: {exc}", file=sys.stderr)
+            hil.report_error(scenario, exc)
             return 1
         print(describe(summary), flush=True)
+        hil.report(scenario, summary, describe(summary))
         if summary["log"]:
             print(f"  log: {summary['log']}", flush=True)
         summaries.append(summary)

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+from uuv_hil.hil.junit import JUnitReport
 from uuv_hil.hil.links import DEFAULT_EXTERNAL_CONNECTION, UdpLink
 from uuv_hil.hil.lockstep import DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_TIMEOUT_S, LockstepOptions
 from uuv_hil.scenario.config import TRANSPORTS, Scenario
@@ -19,6 +21,12 @@ def _positive(text: str) -> float:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--junit",
+        type=Path,
+        metavar="PATH",
+        help="write a JUnit XML report: one test case per scenario, its checks inside",
+    )
     p.add_argument(
         "--transport",
         choices=TRANSPORTS,
@@ -55,9 +63,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 class HilRun:
-    """What the options mean for each scenario run; owns the external link, if any."""
+    """What the options mean for each scenario run; owns the external link and the report."""
 
     def __init__(self, args: argparse.Namespace) -> None:
+        self.junit_path: Path | None = args.junit
+        self.junit = JUnitReport()
         self.external = args.controller == "external"
         self.transport = "mavlink-lockstep" if self.external else args.transport
         self.options = LockstepOptions(args.lockstep_timeout, args.connect_timeout)
@@ -70,6 +80,15 @@ class HilRun:
         """Keyword arguments for `run_scenario`."""
         return {"link": self.link, "lockstep": self.options}
 
+    def report(self, scenario: Scenario, summary: dict[str, Any], text: str) -> None:
+        self.junit.add(scenario, summary, text)
+
+    def report_error(self, scenario: Scenario, exc: BaseException) -> None:
+        self.junit.add_error(scenario, exc)
+
     def close(self) -> None:
+        """Write the JUnit report (also after an error) and close the link."""
+        if self.junit_path is not None:
+            self.junit.write(self.junit_path)
         if self.link is not None:
             self.link.close()
