@@ -1,0 +1,74 @@
+"""Real time: `uuv-hil sim --realtime` and `python -m firmware_stub`, two processes on loopback."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from tests.conftest import ROOT, VEHICLES
+
+SIM_S = 14.0  # the vehicle sinks until armed (~1 s), is back at the setpoint by ~10 s
+HOLD_FROM_S = 10.5
+SETPOINT = np.array([0.0, 0.0, 0.5])
+
+
+def free_ports(n: int) -> list[int]:
+    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    for s in sockets:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return ports
+
+
+@pytest.mark.timeout(90)
+def test_firmware_stub_holds_the_thesis_vehicle_in_real_time() -> None:
+    control_port, watch_port = free_ports(2)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "uuv_hil", "sim", "--realtime", "--no-log",
+         "--vehicle", str(VEHICLES / "thesis_uuv.toml"), "--position-estimate",
+         "--duration", str(SIM_S), "--mavlink", f"udpin:127.0.0.1:{control_port}",
+         "--mavlink", f"udpin:127.0.0.1:{watch_port}"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    controller = subprocess.Popen(
+        [sys.executable, "-m", "firmware_stub", "--connect", f"udpout:127.0.0.1:{control_port}",
+         "--vehicle", str(VEHICLES / "thesis_uuv.toml"), "--setpoint", "x=0,y=0,z=0.5"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    watch = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watch_port}", source_system=254)
+    positions: list[tuple[float, np.ndarray]] = []
+    try:
+        deadline = time.monotonic() + SIM_S + 30
+        next_heartbeat = 0.0
+        while sim.poll() is None and time.monotonic() < deadline:
+            if time.monotonic() >= next_heartbeat:
+                watch.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 8, 0, 0, 0)
+                next_heartbeat = time.monotonic() + 1.0
+            msg = watch.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.5)
+            if msg is not None:
+                positions.append((msg.time_boot_ms / 1000, np.array([msg.x, msg.y, msg.z])))
+        _, sim_err = sim.communicate(timeout=30)
+        controller.send_signal(signal.SIGTERM)
+        out, err = controller.communicate(timeout=30)
+    finally:
+        for process in (sim, controller):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+        watch.close()
+    assert sim.returncode == 0, sim_err
+    assert "armed thesis_uuv, flying hil-actuators at 50 Hz" in out, err
+    held = [p for t, p in positions if t >= HOLD_FROM_S]
+    assert len(held) >= 5, f"{len(positions)} positions, the last at {positions[-1][0]:.1f} s"
+    error = max(float(np.linalg.norm(p - SETPOINT)) for p in held)
+    assert error < 0.05, f"position error up to {error:.3f} m while holding"
+    assert max(t for t, _ in positions) >= SIM_S - 1.0
