@@ -9,6 +9,8 @@ failsafe or a person disarmed.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -73,6 +75,7 @@ def fly(
     start = link.clock()
     next_tick = start
     last_state_s = -float("inf")
+    telemetry_ok = True
     while duration_s is None or link.clock() - start < duration_s:
         for msg in link.poll(next_tick - link.clock()):
             estimate.update(msg)
@@ -85,7 +88,11 @@ def fly(
         if not link.vehicle_armed:
             raise LinkError(f"the vehicle disarmed ({link.statustext or 'no reason given'})")
         demand = None
-        if estimate.has_attitude and now - last_state_s <= STALE_S:
+        fresh = estimate.has_attitude and now - last_state_s <= STALE_S
+        if fresh != telemetry_ok and estimate.has_attitude:
+            telemetry_ok = fresh
+            print("telemetry back" if fresh else "telemetry lost: neutral thrust", file=sys.stderr)
+        if fresh:
             t = now - start
             eta = estimate.eta
             if not estimate.horizontal_known:  # no positioning: hold depth and attitude only

@@ -174,6 +174,7 @@ class FakeArduSub:
         self.parser = mavlink.MAVLink(None)
         self.armed = False
         self.received: list[mavlink.MAVLink_message] = []
+        self.silent = False  # True: the link drops (nothing is sent)
         self.peer: tuple[str, int] | None = None
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._serve, daemon=True)
@@ -184,7 +185,7 @@ class FakeArduSub:
         return self.socket.getsockname()[1]
 
     def _send(self, msg: mavlink.MAVLink_message) -> None:
-        if self.peer:
+        if self.peer and not self.silent:
             self.socket.sendto(msg.pack(self.mav), self.peer)
 
     def _serve(self) -> None:
@@ -229,6 +230,13 @@ def test_rc_passthrough_against_ardusub_arms_drives_and_disarms_on_sigterm() -> 
         ):
             time.sleep(0.05)
         time.sleep(0.5)
+        vehicle.silent = True  # the link drops for a second
+        time.sleep(0.7)
+        during_drop = len(vehicle.received)
+        time.sleep(0.3)
+        dropped = vehicle.received[during_drop:]
+        vehicle.silent = False
+        time.sleep(0.5)
         code, out, err = stop(controller)
     finally:
         vehicle.close()
@@ -251,3 +259,8 @@ def test_rc_passthrough_against_ardusub_arms_drives_and_disarms_on_sigterm() -> 
     assert [last.chan9_raw, last.chan10_raw, last.chan11_raw, last.chan12_raw] == [1500] * 4
     assert kinds.index("RC_CHANNELS_OVERRIDE") > kinds.index("COMMAND_LONG")
     assert "neutral, disarmed" in out
+    # stale telemetry: neutral thrust, not a command computed from an old state
+    dropped_overrides = [m for m in dropped if m.get_type() == "RC_CHANNELS_OVERRIDE"]
+    assert len(dropped_overrides) >= 5
+    assert all(m.chan11_raw == m.chan12_raw == 1500 for m in dropped_overrides)
+    assert "telemetry lost: neutral thrust" in err and "telemetry back" in err
