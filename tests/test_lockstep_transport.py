@@ -128,6 +128,27 @@ def test_a_missing_answer_fails_naming_the_tick() -> None:
         run_scenario(scenario, link=link)
 
 
+class OffByOne(LockstepController):
+    """A controller that echoes the wrong time (one microsecond late)."""
+
+    def receive(self, msg: mavlink.MAVLink_message) -> list:
+        replies = super().receive(msg)
+        for reply in replies:
+            if reply.get_type() == "HIL_ACTUATOR_CONTROLS":
+                reply.time_usec += 1
+        return replies
+
+
+@pytest.mark.timeout(30)
+def test_answers_for_other_ticks_are_dropped_and_reported() -> None:
+    scenario = lockstep(THESIS_SCENARIOS / "pd_wrench_case1.toml")
+    link = InProcessLink(OffByOne(scenario.vehicle, build_law(scenario)))
+    with pytest.raises(
+        LockstepError, match=r"tick 0 .*; 1 answers echoed other ticks \(last time_usec 1\)"
+    ):
+        run_scenario(scenario, link=link)
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -156,8 +177,9 @@ def test_the_example_controller_flies_an_external_lockstep_run(tmp_path: Path) -
         ]
     )
     try:
-        result = run_cli(
+        result = run_cli(  # two runs: the controller re-arms on the disarmed HEARTBEAT between
             "run",
+            str(THESIS_SCENARIOS / "pd_thrusters_case1.toml"),
             str(THESIS_SCENARIOS / "pd_thrusters_case1.toml"),
             "--controller",
             "external",
@@ -169,7 +191,8 @@ def test_the_example_controller_flies_an_external_lockstep_run(tmp_path: Path) -
         example.terminate()
         example.wait(timeout=10)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "transport mavlink-lockstep" in result.stdout and "PASS (8/8 checks)" in result.stdout
+    assert "transport mavlink-lockstep" in result.stdout
+    assert result.stdout.count("PASS (8/8 checks)") == 2
 
 
 @pytest.mark.timeout(30)
