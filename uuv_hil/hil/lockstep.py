@@ -174,7 +174,8 @@ class LockstepSession:
             self._send(msg)
         deadline = self.clock() + self.options.timeout_s
         while True:
-            data = self.link.receive(deadline - self.clock())
+            remaining = deadline - self.clock()
+            data = self.link.receive(remaining) if remaining > 0 else None
             if data is None:
                 raise LockstepError(self._missing(tick, time_usec), self.time_s)
             for msg in self._handle_all(data, tick):
