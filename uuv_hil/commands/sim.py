@@ -1,9 +1,8 @@
 """`uuv-hil sim`: play an ArduSub vehicle on MAVLink until stopped.
 
-Seams for others: `RUNNERS` maps a timing mode to its loop (add "lockstep" there and a
-`--lockstep` flag to the `timing` group via `TIMING_FLAGS`), and `frame_hook(args)` is
-where an MCAP logger attaches (`--log PATH` / `--no-log`); every raw frame in and out of
-every link passes that hook.
+`RUNNERS` maps a timing mode to its loop (flags in `TIMING_FLAGS`). Every raw frame in and
+out of every link, and the vehicle state at `STATE_LOG_RATE_HZ`, go to the session's MCAP
+log (`--log PATH`, default logs/<UTC timestamp>_sim_<vehicle>.mcap; `--no-log`).
 """
 
 from __future__ import annotations
@@ -16,9 +15,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware_stub.config import ConfigError
-from firmware_stub.vehicle import load_vehicle
+from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.ardusub.sensors import Home
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.transport.frames import FrameHook
 from uuv_hil.transport.router import Router
 from uuv_hil.transport.udp import DEFAULT_ENDPOINTS, UdpLink
@@ -26,6 +26,7 @@ from uuv_hil.transport.udp import DEFAULT_ENDPOINTS, UdpLink
 TICK_S = 0.002  # how often the real-time loop polls links and advances the plant
 MAX_LAG_S = 0.2  # if the plant falls further behind the wall clock, simulated time slips
 MAX_DT_S = 0.05
+STATE_LOG_RATE_HZ = 50.0  # vehicle state samples in the log, per simulated second
 
 Runner = Callable[[Router, float | None], None]
 # Timing modes: flag -> help; RUNNERS (below run_realtime) maps each to its loop.
@@ -69,6 +70,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="report ground-truth position (as with a DVL): LOCAL_POSITION_NED, lat/lon",
     )
+    log = p.add_mutually_exclusive_group()
+    log.add_argument(
+        "--log",
+        type=Path,
+        metavar="PATH",
+        help="MCAP log of the session (default logs/<UTC timestamp>_sim_<vehicle>.mcap)",
+    )
+    log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.set_defaults(func=main)
 
 
@@ -94,9 +103,40 @@ def parse_home(text: str | None) -> Home:
     return Home(lat, lon, alt)
 
 
-def frame_hook(args: argparse.Namespace) -> FrameHook | None:
-    """The raw-frame hook for every link; the MCAP logger plugs in here (--log/--no-log)."""
-    return None
+class RecordingRouter(Router):
+    """A router that also logs the vehicle state at STATE_LOG_RATE_HZ of simulated time."""
+
+    def __init__(self, vehicle: ArduSubVehicle, links: list, recorder: Recorder) -> None:
+        super().__init__(vehicle, links)
+        self.recorder = recorder
+        self._next_sample_s = 0.0
+
+    def pump(self, now_s: float) -> None:
+        super().pump(now_s)
+        if self.vehicle.time_s >= self._next_sample_s:
+            self.recorder.state(self.vehicle.plant.state(), self.vehicle.pwm)
+            self._next_sample_s = (
+                math.floor(self.vehicle.time_s * STATE_LOG_RATE_HZ) + 1
+            ) / STATE_LOG_RATE_HZ
+
+
+def frame_logger(recorder: Recorder) -> FrameHook:
+    """Adapt the links' raw-frame hook (direction, raw, t) to the recorder."""
+    return lambda direction, raw, time_s: recorder.mavlink(time_s, direction, raw)
+
+
+def open_sim_log(args: argparse.Namespace, vehicle: Vehicle, seed: int) -> Recorder | None:
+    """The session's MCAP log, or None with --no-log."""
+    if args.no_log:
+        return None
+    name = f"sim_{vehicle.name}"
+    return Recorder(
+        args.log or default_log_path(name),
+        scenario_name=name,
+        metadata={"seed": str(seed), "timing": args.timing},
+        attachments={"vehicle.toml": args.vehicle.read_bytes()},
+        vehicle=vehicle,
+    )
 
 
 def run_realtime(router: Router, duration_s: float | None) -> None:
@@ -135,23 +175,31 @@ def main(args: argparse.Namespace) -> int:
     sim = ArduSubVehicle(
         vehicle, seed=seed, home=home, dt_s=dt, has_position=args.position_estimate
     )
-    hook = frame_hook(args)
     connections = args.mavlink or list(DEFAULT_ENDPOINTS)
     links = []
+    recorder = None
     try:
         for i, connection in enumerate(connections):
-            links.append(UdpLink(i, connection, hook))
-        router = Router(sim, links)
+            links.append(UdpLink(i, connection))
+        recorder = open_sim_log(args, vehicle, seed)
+        if recorder:
+            for link in links:
+                link.on_frame = frame_logger(recorder)
+        router = RecordingRouter(sim, links, recorder) if recorder else Router(sim, links)
         names = ", ".join(link.connection for link in links)
         print(
             f"uuv-hil sim: {vehicle.name} as ArduSub on {names} ({args.timing}, step "
             f"{dt * 1e3:g} ms); Ctrl-C stops",
             file=sys.stderr,
         )
-        RUNNERS[args.timing](router, duration)
+        with raise_on_sigterm():
+            RUNNERS[args.timing](router, duration)
     finally:
         for link in links:
             link.close()
+        if recorder:
+            recorder.close()
+            print(f"uuv-hil sim: log {recorder.path}", file=sys.stderr)
     eta = sim.plant.state().eta
     print(
         f"uuv-hil sim: stopped at t = {sim.time_s:.3f} s, position "

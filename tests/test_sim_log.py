@@ -1,0 +1,60 @@
+"""`uuv-hil sim` logs its session: frames both ways and the vehicle state."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from tests.conftest import ROOT, VEHICLES
+from uuv_hil.recording.logfile import read_info
+
+
+@pytest.mark.timeout(60)
+def test_sim_session_is_logged_to_mcap(tmp_path: Path) -> None:
+    log = tmp_path / "sim.mcap"
+    port = 17895
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "uuv_hil",
+            "sim",
+            "--vehicle",
+            str(VEHICLES / "bluerov2_heavy.toml"),
+            "--mavlink",
+            f"udpin:127.0.0.1:{port}",
+            "--duration",
+            "6",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    client = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    try:
+        deadline = time.monotonic() + 30
+        heartbeat = None
+        while heartbeat is None and time.monotonic() < deadline and proc.poll() is None:
+            client.mav.heartbeat_send(6, 8, 0, 0, 0)
+            heartbeat = client.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert heartbeat is not None, "no heartbeat from uuv-hil sim"
+        _, stderr = proc.communicate(timeout=40)
+    finally:
+        proc.kill()
+        client.close()
+    assert proc.returncode == 0, stderr
+    info = read_info(log)
+    counts = {t.topic: t.count for t in info.topics}
+    assert counts["/mavlink/to_vehicle"] >= 1  # our heartbeats
+    assert counts["/mavlink/from_vehicle"] > 10  # its telemetry
+    # 50 Hz of simulated time over 6 s is 300; a loaded machine pumps less often than 50 Hz
+    assert 200 <= counts["/vehicle/state"] <= 301
+    assert info.scenario == "sim_bluerov2_heavy"
