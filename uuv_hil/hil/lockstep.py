@@ -133,13 +133,6 @@ class LockstepSession:
 
     # ------------------------------------------------------------------ phases
 
-    def __enter__(self) -> LockstepSession:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.finish()
-
     def connect(self) -> None:
         """Wait for a controller to send its HEARTBEAT and arm the vehicle."""
         deadline = self.clock() + self.options.connect_timeout_s

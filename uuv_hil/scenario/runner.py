@@ -78,11 +78,12 @@ class DirectCommander:
         return self.law.demand(state.time_s, state.eta, state.nu)
 
 
-class LockstepCommander:
+class LockstepCommander(AbstractContextManager["LockstepCommander"]):
     """Transport `mavlink-lockstep`: one MAVLink exchange per tick (docs/lockstep.md).
 
-    The answer carries only thrusts or a wrench; the reference is the scenario's, and the
-    error is computed here from it, for the log.
+    Entering connects the session, leaving finishes it. The answer carries only thrusts or
+    a wrench; the reference is the scenario's, and the error is computed here from it, for
+    the log.
     """
 
     def __init__(self, scenario: Scenario, session: LockstepSession) -> None:
@@ -90,6 +91,13 @@ class LockstepCommander:
         self.rate_hz = scenario.control_rate_hz
         c = scenario.controller
         self.reference = None if c.reference_eta is None else np.asarray(c.reference_eta)
+
+    def __enter__(self) -> LockstepCommander:
+        self.session.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.session.finish()
 
     def command(self, tick: int, state: VehicleState) -> Demand:
         demand = self.session.exchange(tick, state, round(tick * 1e6 / self.rate_hz))
@@ -100,15 +108,18 @@ class LockstepCommander:
         return replace(demand, reference_eta=self.reference, error_eta=error)
 
 
-def lockstep_session(
+def build_commander(
     scenario: Scenario,
     link: Link | None,
     options: LockstepOptions,
     recorder: Recorder | None,
-) -> LockstepSession:
-    """A session over `link`, or to the scenario's own law in-process when link is None."""
+) -> AbstractContextManager[Commander]:
+    """The scenario's transport; for lockstep over `link`, or to the scenario's own law
+    in-process (an in-memory pipe) when link is None."""
+    if scenario.transport == "direct":
+        return nullcontext(DirectCommander(build_law(scenario)))
     link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
-    return LockstepSession(link, scenario.vehicle, options, recorder)
+    return LockstepCommander(scenario, LockstepSession(link, scenario.vehicle, options, recorder))
 
 
 def run_scenario(
@@ -124,21 +135,11 @@ def run_scenario(
     controller runs in-process behind an in-memory pipe); lockstep: its timeouts.
     """
     plant = build_plant(scenario)
-    if scenario.transport == "mavlink-lockstep":
-        context: AbstractContextManager[Any] = lockstep_session(
-            scenario, link, lockstep or LockstepOptions(), recorder
-        )
-    else:
-        context = nullcontext()
     ticks = round(scenario.duration_s * scenario.control_rate_hz)
     trace = Trace()
     first: Demand | None = None
-    with context as session:
-        commander: Commander = (
-            LockstepCommander(scenario, session)
-            if session is not None
-            else DirectCommander(build_law(scenario))
-        )
+    options = lockstep or LockstepOptions()
+    with build_commander(scenario, link, options, recorder) as commander:
         for tick in range(ticks):
             state = plant.state()
             demand = commander.command(tick, state)
