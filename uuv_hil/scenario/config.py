@@ -5,12 +5,14 @@ A scenario is TOML under configs/scenarios/; paths inside it are relative to the
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from firmware_stub.config import TableReader, load_toml
+from firmware_stub.config import ConfigError, TableReader, load_toml
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES
 from uuv_hil.model.current import CurrentModel
@@ -82,10 +84,43 @@ def _quantity_names() -> set[str]:
 QUANTITIES = frozenset(_quantity_names())
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (and the vehicle it names)."""
+def load_scenario(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario file (and the vehicle it names).
+
+    overrides: dotted TOML keys and values (``{"controller.k1": 4.0}``) set in the parsed
+    file before validation, so a sweep's variants are checked like files; a bad key or
+    value raises ConfigError naming the override.
+    """
     path = Path(path)
-    top = TableReader(load_toml(path), path)
+    data = load_toml(path)
+    for key, value in (overrides or {}).items():
+        _apply_override(data, key, value, path)
+    try:
+        return _read_scenario(TableReader(data, path), path)
+    except ConfigError as exc:
+        bad = [k for k in overrides or {} if exc.key == k or exc.key.startswith(f"{k}.")]
+        if not bad:
+            raise
+        problem = f"{exc.problem} (override {bad[0]}={overrides[bad[0]]!r})"
+        raise ConfigError(path, exc.key, problem) from None
+
+
+def _apply_override(data: dict[str, Any], key: str, value: Any, path: Path) -> None:
+    """Set data[a][b]... = value for key "a.b..."; the tables on the way must exist."""
+    *tables, name = key.split(".")
+    table = data
+    for i, part in enumerate(tables):
+        table = table.get(part)
+        if not isinstance(table, dict):
+            raise ConfigError(
+                path, key, f"bad override: {'.'.join(tables[: i + 1])} is not a table here"
+            )
+    if not name:
+        raise ConfigError(path, key, "bad override: empty key")
+    table[name] = value
+
+
+def _read_scenario(top: TableReader, path: Path) -> Scenario:
     vehicle_path = (path.parent / top.string("vehicle")).resolve()
     if not vehicle_path.is_file():
         raise top.error("vehicle", f"no vehicle file at {vehicle_path}")
