@@ -72,7 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="rc-passthrough: RC channel per thruster (default 9, 10, ...; set ArduSub's "
         "SERVOn_FUNCTION to RCIN9, RCIN10, ... to match)",
     )
-    p.add_argument("--lockstep", action="store_true", help="answer a lockstep simulator")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="answer a lockstep simulator's ticks with HIL_ACTUATOR_CONTROLS (hil-actuators or "
+        "hil-wrench) instead of flying on the wall clock",
+    )
     p.add_argument("--rate", type=_positive, default=50.0, metavar="HZ", help="control rate")
     p.add_argument("--k1", type=_positive, default=9.0, help="PD stiffness (thesis: 9)")
     p.add_argument("--k2", type=_positive, default=6.0, help="PD damping (default 2 sqrt(k1))")
@@ -97,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         mission = load_mission(args.mission) if args.mission else None
         mission = mission or Mission.hold(parse_setpoint(args.setpoint))
         channels = args.rc_channels or list(range(9, 9 + vehicle.n_thrusters))
+        if args.lockstep and args.output == "rc-passthrough":
+            raise ConfigError("--output", "rc-passthrough", "lockstep ticks are answered by HIL")
         if args.output == "rc-passthrough" and len(channels) != vehicle.n_thrusters:
             raise ConfigError("--rc-channels", "", f"{vehicle.name} needs {vehicle.n_thrusters}")
     except ConfigError as exc:

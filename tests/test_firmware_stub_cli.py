@@ -104,6 +104,7 @@ def test_runs_with_only_numpy_and_pymavlink_and_flies_a_thesis_case() -> None:
         (["--output", "pwm"], "invalid choice: 'pwm'"),
         (["--rc-channels", "3,4"], "distinct numbers in 9..18"),
         (["--output", "rc-passthrough", "--rc-channels", "9,10"], "thesis_uuv needs 4"),
+        (["--output", "rc-passthrough", "--lockstep"], "lockstep ticks are answered by HIL"),
     ],
 )
 @pytest.mark.timeout(30)
