@@ -13,7 +13,7 @@ import sys
 from firmware_stub.config import ConfigError
 
 # Subcommands in the order `--help` lists them.
-COMMANDS = ("run", "estimate", "log", "replay", "sim", "bench")
+COMMANDS = ("run", "sweep", "estimate", "log", "replay", "sim", "bench")
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
