@@ -405,7 +405,12 @@ class ArduSubVehicle:
         self, msg: Message, link_id: int, now_s: float
     ) -> tuple[int, Outgoing]:
         msg_id = _whole(msg.param1)
-        if msg_id not in telemetry.BUILDERS or msg.param3 != 0 or not math.isfinite(msg.param2):
+        # MESSAGE_INTERVAL reports the interval as int32 us: refuse what it cannot carry.
+        if (
+            msg_id not in telemetry.BUILDERS
+            or msg.param3 != 0
+            or not -(2**31) <= msg.param2 < 2**31
+        ):
             return mavlink.MAV_RESULT_DENIED, []
         self.links[link_id].set_interval(msg_id, msg.param2)
         return mavlink.MAV_RESULT_ACCEPTED, []
@@ -532,6 +537,9 @@ class ArduSubVehicle:
         mavlink.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
         mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_request_message,
     }
+    # What the endpoint understands (the fuzzer aims at these).
+    HANDLED_MESSAGES: ClassVar[frozenset[str]] = frozenset(_HANDLERS)
+    HANDLED_COMMANDS: ClassVar[frozenset[int]] = frozenset(_COMMANDS)
 
 
 def _whole(value: float) -> int | None:
