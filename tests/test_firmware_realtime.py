@@ -29,8 +29,24 @@ def free_ports(n: int) -> list[int]:
     return ports
 
 
+def passthrough_servos(watch: mavutil.mavfile, n_thrusters: int) -> None:
+    """SERVOi_FUNCTION = RCIN(8 + i): thruster i follows RC channel 8 + i (as on ArduSub)."""
+    for i in range(1, n_thrusters + 1):
+        name, function = f"SERVO{i}_FUNCTION", 50 + 8 + i
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            watch.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 8, 0, 0, 0)
+            watch.mav.param_set_send(1, 1, name.encode(), function, 2)
+            reply = watch.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if reply is not None and reply.param_id == name and reply.param_value == function:
+                break
+        else:
+            raise AssertionError(f"the simulator did not take {name} = {function}")
+
+
 @pytest.mark.timeout(90)
-def test_firmware_stub_holds_the_thesis_vehicle_in_real_time() -> None:
+@pytest.mark.parametrize("output", ["hil-actuators", "rc-passthrough"])
+def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(output: str) -> None:
     control_port, watch_port = free_ports(2)
     sim = subprocess.Popen(
         [sys.executable, "-m", "uuv_hil", "sim", "--realtime", "--no-log",
@@ -39,14 +55,19 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time() -> None:
          "--mavlink", f"udpin:127.0.0.1:{watch_port}"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    controller = subprocess.Popen(
-        [sys.executable, "-m", "firmware_stub", "--connect", f"udpout:127.0.0.1:{control_port}",
-         "--vehicle", str(VEHICLES / "thesis_uuv.toml"), "--setpoint", "x=0,y=0,z=0.5"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    processes = [sim]
     watch = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watch_port}", source_system=254)
     positions: list[tuple[float, np.ndarray]] = []
     try:
+        if output == "rc-passthrough":
+            passthrough_servos(watch, 4)
+        controller = subprocess.Popen(
+            [sys.executable, "-m", "firmware_stub", "--connect",
+             f"udpout:127.0.0.1:{control_port}", "--vehicle", str(VEHICLES / "thesis_uuv.toml"),
+             "--setpoint", "x=0,y=0,z=0.5", "--output", output],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        processes.append(controller)
         deadline = time.monotonic() + SIM_S + 30
         next_heartbeat = 0.0
         while sim.poll() is None and time.monotonic() < deadline:
@@ -60,13 +81,13 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time() -> None:
         controller.send_signal(signal.SIGTERM)
         out, err = controller.communicate(timeout=30)
     finally:
-        for process in (sim, controller):
+        for process in processes:
             if process.poll() is None:
                 process.kill()
                 process.wait()
         watch.close()
     assert sim.returncode == 0, sim_err
-    assert "armed thesis_uuv, flying hil-actuators at 50 Hz" in out, err
+    assert f"armed thesis_uuv, flying {output} at 50 Hz" in out, err
     held = [p for t, p in positions if t >= HOLD_FROM_S]
     assert len(held) >= 5, f"{len(positions)} positions, the last at {positions[-1][0]:.1f} s"
     error = max(float(np.linalg.norm(p - SETPOINT)) for p in held)
