@@ -75,6 +75,8 @@ def param_specs(vehicle: Vehicle) -> list[ParamSpec]:
     specs = [
         ParamSpec("SYSID_THISMAV", 1, 1, 255, integer=True, read_only=True),
         ParamSpec("SYSID_MYGCS", 255, 1, 255, integer=True),
+        # ArduPilot's default is 0 (only pilot input is checked); the simulator enforces.
+        ParamSpec("SYSID_ENFORCE", 1, 0, 1, integer=True),
         ParamSpec("FRAME_CONFIG", vehicle.frame_config, 0, 7, integer=True, read_only=True),
         ParamSpec("ARMING_CHECK", 1, 0, 1, integer=True),
         ParamSpec("FS_PILOT_INPUT", 2, 0, 2, integer=True),

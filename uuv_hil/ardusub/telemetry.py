@@ -74,6 +74,7 @@ class Snapshot:
     battery: Battery
     comm_errors: int
     comm_frames: int
+    refused_frames: int = 0
 
     @property
     def boot_ms(self) -> int:
@@ -208,10 +209,13 @@ def rc_channels(s: Snapshot) -> list:
 
 
 def named_value_float(s: Snapshot) -> list:
+    """PilotGain, as ArduSub; REFUSED (frames refused by signing or SYSID_ENFORCE) once any."""
+    values = [(b"PilotGain", s.pilot_gain)]
+    if s.refused_frames:
+        values.append((b"REFUSED", float(s.refused_frames)))
     return [
-        mavlink.MAVLink_named_value_float_message(
-            time_boot_ms=s.boot_ms, name=b"PilotGain", value=s.pilot_gain
-        )
+        mavlink.MAVLink_named_value_float_message(time_boot_ms=s.boot_ms, name=name, value=value)
+        for name, value in values
     ]
 
 

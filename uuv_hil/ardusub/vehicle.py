@@ -16,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from firmware_stub.signing import SIGNATURE_REFUSED, describe_refused
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.ardusub import telemetry
 from uuv_hil.ardusub.control import AttitudeHold, DepthHold
@@ -46,6 +47,17 @@ ATTITUDE_TARGET_HOLD_S = 5.0  # SET_ATTITUDE_TARGET overrides the pilot this lon
 HIL_CONTROLS_TIMEOUT_S = 0.5  # HIL_ACTUATOR_CONTROLS drive the thrusters this long
 BATTERY_FULL_V, BATTERY_IDLE_A, BATTERY_THRUSTER_A = 16.4, 0.8, 12.0
 MAX_STATUSTEXT = 50
+# Messages anyone may send with SYSID_ENFORCE on: they command nothing.
+UNCOMMANDING = frozenset(
+    {
+        "HEARTBEAT",
+        "TIMESYNC",
+        "REQUEST_DATA_STREAM",
+        "PARAM_REQUEST_LIST",
+        "PARAM_REQUEST_READ",
+        "MISSION_REQUEST_LIST",
+    }
+)
 
 
 @dataclass
@@ -87,6 +99,8 @@ class ArduSubVehicle:
         self.links: dict[int, LinkStreams] = {}
         self.comm_errors = 0
         self.comm_frames = 0
+        self.refused_frames = 0  # wrongly signed, unsigned, or commands not from SYSID_MYGCS
+        self.last_refusal = ""
         self.consumed_mah = 0.0
         self._pilot_gain = self.params["JS_GAIN_DEFAULT"]
         self._attitude_target_until_s = -math.inf
@@ -112,11 +126,18 @@ class ArduSubVehicle:
         """Handle one message from a link; returns the replies (ACKs, PARAM_VALUE, ...)."""
         self.add_link(link_id)
         kind = msg.get_type()
+        if kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
+            self._refuse(describe_refused(bytes(msg.data)))
+            return []
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
             self.comm_errors += 1
             return []
         self.comm_frames += 1
         if not _addressed_to_us(msg):
+            return []
+        if kind not in UNCOMMANDING and self.params["SYSID_ENFORCE"] and not self._from_gcs(msg):
+            sender = f"{msg.get_srcSystem()}/{msg.get_srcComponent()}"
+            self._refuse(f"{kind} from {sender}: not SYSID_MYGCS")
             return []
         handler = self._HANDLERS.get(kind)
         replies = handler(self, msg, link_id, now_s) if handler else []
@@ -166,6 +187,7 @@ class ArduSubVehicle:
             battery=self._battery(),
             comm_errors=self.comm_errors,
             comm_frames=self.comm_frames,
+            refused_frames=self.refused_frames,
         )
 
     def statustext(self, severity: int, text: str) -> None:
@@ -317,6 +339,10 @@ class ArduSubVehicle:
             consumed_mah=self.consumed_mah,
             remaining_pct=round(100 * (1.0 - used)),
         )
+
+    def _refuse(self, what: str) -> None:
+        self.refused_frames += 1
+        self.last_refusal = what
 
     def _take_pending(self) -> Outgoing:
         pending, self._pending = self._pending, []

@@ -15,10 +15,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from firmware_stub.config import ConfigError
+from firmware_stub.signing import load_key
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.ardusub.sensors import Home
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
+from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.frames import FrameHook
 from uuv_hil.transport.router import Router
 from uuv_hil.transport.udp import DEFAULT_ENDPOINTS, UdpLink
@@ -57,6 +59,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             f"--{flag}", dest="timing", action="store_const", const=flag, help=help_text
         )
     p.set_defaults(timing="realtime")
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing with the passphrase in FILE (chmod 600; docs/security.md): "
+        "telemetry is signed, unsigned or wrongly signed frames are refused and counted",
+    )
     p.add_argument("--duration", metavar="S", help="stop after S simulated seconds")
     p.add_argument("--seed", default="0", metavar="N", help="sensor-noise seed (default 0)")
     p.add_argument("--dt", default="0.001", metavar="S", help="physics step (default 0.001)")
@@ -104,15 +113,18 @@ def parse_home(text: str | None) -> Home:
 
 
 class RecordingRouter(Router):
-    """A router that also logs the vehicle state at STATE_LOG_RATE_HZ of simulated time."""
+    """A router that also logs the vehicle state at STATE_LOG_RATE_HZ of simulated time,
+    and the frames refused for security as events."""
 
     def __init__(self, vehicle: ArduSubVehicle, links: list, recorder: Recorder) -> None:
         super().__init__(vehicle, links)
         self.recorder = recorder
+        self.refusals = RefusalReporter(recorder, "uuv-hil sim")
         self._next_sample_s = 0.0
 
     def pump(self, now_s: float) -> None:
         super().pump(now_s)
+        self.refusals.update(now_s, self.vehicle.refused_frames, self.vehicle.last_refusal)
         if self.vehicle.time_s >= self._next_sample_s:
             self.recorder.state(self.vehicle.plant.state(), self.vehicle.pwm)
             self._next_sample_s = (
@@ -171,6 +183,7 @@ def main(args: argparse.Namespace) -> int:
     seed = int(_number("--seed", args.seed, int, 0, 2**63 - 1))
     dt = _number("--dt", args.dt, float, 1e-5, MAX_DT_S)
     home = parse_home(args.home)
+    key = load_key(args.signing_key) if args.signing_key else None
     vehicle = load_vehicle(args.vehicle)
     sim = ArduSubVehicle(
         vehicle, seed=seed, home=home, dt_s=dt, has_position=args.position_estimate
@@ -181,15 +194,18 @@ def main(args: argparse.Namespace) -> int:
     try:
         for i, connection in enumerate(connections):
             links.append(UdpLink(i, connection))
+            if key:
+                links[-1].sign_frames(key)
         recorder = open_sim_log(args, vehicle, seed)
         if recorder:
             for link in links:
                 link.on_frame = frame_logger(recorder)
         router = RecordingRouter(sim, links, recorder) if recorder else Router(sim, links)
         names = ", ".join(link.connection for link in links)
+        signed = f", MAVLink 2 signed with {key.path}" if key else ""
         print(
             f"uuv-hil sim: {vehicle.name} as ArduSub on {names} ({args.timing}, step "
-            f"{dt * 1e3:g} ms); Ctrl-C stops",
+            f"{dt * 1e3:g} ms{signed}); Ctrl-C stops",
             file=sys.stderr,
         )
         with raise_on_sigterm():

@@ -11,6 +11,8 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from firmware_stub.signing import SigningKey, new_signing, sign
+
 FrameHook = Callable[[str, bytes, float], None]
 TO_VEHICLE, FROM_VEHICLE = "to_vehicle", "from_vehicle"
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
@@ -41,6 +43,18 @@ class FrameLink:
         self.datagrams = datagrams
         self._packer = mavlink.MAVLink(None, VEHICLE_SYSID, VEHICLE_COMPID)
         self._stream_parser = _parser()
+        self._signing: mavlink.MAVLinkSigning | None = None
+
+    def sign_frames(self, key: SigningKey) -> None:
+        """MAVLink 2 signing: sign every frame sent; unsigned or wrongly signed frames come
+        out of `poll` as BAD_DATA whose reason is `firmware_stub.signing.SIGNATURE_REFUSED`."""
+        self._signing = new_signing(key, self.link_id)
+        sign(self._packer, self._signing)
+        sign(self._stream_parser, self._signing)
+
+    def _datagram_parser(self) -> mavlink.MAVLink:
+        parser = _parser()
+        return sign(parser, self._signing) if self._signing else parser
 
     def _read(self) -> bytes:
         """One datagram (or whatever bytes are waiting); b"" when there is nothing."""
@@ -57,7 +71,7 @@ class FrameLink:
         return messages
 
     def _parse(self, raw: bytes, now_s: float) -> list[mavlink.MAVLink_message]:
-        parser = _parser() if self.datagrams else self._stream_parser
+        parser = self._datagram_parser() if self.datagrams else self._stream_parser
         try:
             frames = parser.parse_buffer(raw) or []
         except Exception as exc:  # pymavlink can raise on hostile input; never stop the sim
