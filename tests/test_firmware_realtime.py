@@ -56,7 +56,9 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(output: str) -> Non
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     processes = [sim]
-    watch = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watch_port}", source_system=254)
+    watch = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{watch_port}", source_system=255
+    )  # a GCS: the simulator enforces SYSID_MYGCS
     positions: list[tuple[float, np.ndarray]] = []
     try:
         if output == "rc-passthrough":
