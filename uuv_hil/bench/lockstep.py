@@ -1,0 +1,216 @@
+"""Lockstep speed over loopback UDP, and the floor bare pymavlink sets for the same frames.
+
+`lockstep_ticks_per_s`: `uuv-hil run BENCH --controller external` (MCAP log on, default
+telemetry, 50 Hz control, 1 kHz full-model physics) against `python -m firmware_stub
+--lockstep` in another process. The rate is read from the log itself: the wall-clock
+publish times of the first and last /vehicle/state records, so process start-up and the
+connect handshake do not count, and the figure is what the user's command achieves.
+
+`lockstep_light_controller_ticks_per_s`: the same run against examples/lockstep_controller.py,
+a plain pymavlink controller whose per-tick work is about the floor's: what the simulator
+side alone allows.
+
+`pymavlink_floor_ticks_per_s`: two processes that do nothing but the tick's traffic with
+pymavlink's own connection objects (mavutil): the simulator side sends LOCAL_POSITION_NED
+and HIL_STATE_QUATERNION (a HEARTBEAT once per simulated second) and waits for the
+HIL_ACTUATOR_CONTROLS echoing its time_usec, the controller side answers each tick.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from mcap.reader import make_reader
+from pymavlink import mavutil
+
+from uuv_hil.bench.registry import Figures, measurement, target
+from uuv_hil.recording.schemas import TOPIC_STATE
+
+ROOT = Path(__file__).resolve().parents[2]
+CONTROL_RATE_HZ = 50.0
+CONTROLS = [0.1, -0.1, 0.2, 0.2] + [0.0] * 12
+FLOOR_PORT_TIMEOUT_S = 10.0
+
+# Hold 0.5 m depth with the PD, full model, realistic thrusters, as a HIL CI job would.
+SCENARIO = """
+name = "bench_lockstep"
+description = "lockstep benchmark: PD depth hold, 50 Hz control, 1 kHz physics"
+vehicle = "{vehicle}"
+fidelity = "full"
+duration_s = {duration_s}
+dt_s = 1e-3
+control_rate_hz = {rate_hz}
+transport = "mavlink-lockstep"
+
+[controller]
+kind = "pd"
+k1 = 9.0
+k2 = 6.0
+reference_eta = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+"""
+
+
+def _state_publish_span(log: Path) -> tuple[int, float]:
+    """Ticks between the first and last /vehicle/state records, and the wall time between."""
+    with log.open("rb") as stream:
+        times = [
+            message.publish_time
+            for _, _, message in make_reader(stream).iter_messages(topics=[TOPIC_STATE])
+        ]
+    return len(times) - 1, (times[-1] - times[0]) * 1e-9
+
+
+def firmware_stub_command(connection: str) -> list[str]:
+    """The Pi controller in lockstep mode, holding the scenario's depth."""
+    return [
+        *(sys.executable, "-m", "firmware_stub", "--connect", connection, "--lockstep"),
+        *("--setpoint", "z=0.5", "--rate", f"{CONTROL_RATE_HZ:g}"),
+    ]
+
+
+def light_controller_command(connection: str) -> list[str]:
+    """The docs' 20-line pymavlink lockstep controller."""
+    return [sys.executable, str(ROOT / "examples" / "lockstep_controller.py"), connection]
+
+
+def lockstep_run(
+    duration_s: float, workdir: Path, controller_command: Callable[[str], list[str]]
+) -> tuple[int, float]:
+    """Run the two-process lockstep benchmark; (ticks, wall seconds) of its ticking part."""
+    scenario = workdir / "bench_lockstep.toml"
+    scenario.write_text(
+        SCENARIO.format(
+            vehicle=ROOT / "configs" / "vehicles" / "thesis_uuv.toml",
+            duration_s=duration_s,
+            rate_hz=CONTROL_RATE_HZ,
+        )
+    )
+    log = workdir / "bench_lockstep.mcap"
+    port = _free_udp_port()
+    sim = subprocess.Popen(
+        [
+            *(sys.executable, "-m", "uuv_hil", "run", str(scenario), "--controller", "external"),
+            *("--mavlink", f"udpin:127.0.0.1:{port}", "--log", str(log)),
+        ],
+        stdout=subprocess.DEVNULL,
+    )
+    controller = subprocess.Popen(
+        controller_command(f"udpout:127.0.0.1:{port}"),
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+    )
+    try:
+        sim.wait(timeout=60 + 10 * duration_s)
+    finally:
+        controller.terminate()
+        controller.wait(timeout=10)
+        sim.kill()
+        sim.wait()
+    if sim.returncode not in (0, 1):  # 1: a check failed, the timing still stands
+        raise RuntimeError(f"uuv-hil run exited {sim.returncode} in the lockstep benchmark")
+    return _state_publish_span(log)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _floor_controller(port: int) -> None:
+    """The floor's controller process: answer every HIL_STATE_QUATERNION until told to stop."""
+    link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    link.mav.heartbeat_send(
+        mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+    )
+    while True:
+        msg = link.recv_match(
+            type=["HEARTBEAT", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION"],
+            blocking=True,
+            timeout=5.0,
+        )
+        if msg is None or (msg.get_type() == "HEARTBEAT" and msg.custom_mode == 0):
+            return  # the simulator side is done
+        if msg.get_type() == "HIL_STATE_QUATERNION":
+            link.mav.hil_actuator_controls_send(msg.time_usec, CONTROLS, 128, 1)
+
+
+def floor_run(ticks: int) -> float:
+    """Ticks per second of the bare pymavlink ping-pong with a controller process."""
+    port = _free_udp_port()
+    sim = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    controller = multiprocessing.get_context("spawn").Process(
+        target=_floor_controller, args=(port,)
+    )
+    controller.start()
+    try:
+        sim.recv_match(type="HEARTBEAT", blocking=True, timeout=FLOOR_PORT_TIMEOUT_S)
+        start = time.perf_counter()
+        for tick in range(ticks):
+            time_usec = round(tick * 1e6 / CONTROL_RATE_HZ)
+            if tick % round(CONTROL_RATE_HZ) == 0:
+                sim.mav.heartbeat_send(12, 3, 209, 19, 4)
+            sim.mav.local_position_ned_send(time_usec // 1000, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+            sim.mav.hil_state_quaternion_send(
+                time_usec,
+                [1.0, 0.0, 0.0, 0.0],
+                0.0,
+                0.0,
+                0.0,
+                369914000,
+                353308000,
+                -500,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+            while True:
+                answer = sim.recv_match(type="HIL_ACTUATOR_CONTROLS", blocking=True, timeout=5.0)
+                if answer is None:
+                    raise RuntimeError(f"pymavlink floor: no answer for tick {tick}")
+                if answer.time_usec == time_usec:
+                    break
+        elapsed = time.perf_counter() - start
+        sim.mav.heartbeat_send(12, 3, 81, 0, 4)  # custom_mode 0: stop
+    finally:
+        controller.join(timeout=10)
+        if controller.is_alive():
+            controller.kill()
+        sim.close()
+    return ticks / elapsed
+
+
+@measurement("lockstep")
+def lockstep(quick: bool) -> Figures:
+    """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink."""
+    duration_s = 20.0 if quick else 120.0
+    floor = floor_run(round(duration_s * CONTROL_RATE_HZ))
+    with tempfile.TemporaryDirectory(prefix="uuv-hil-bench-") as workdir:
+        ticks, wall_s = lockstep_run(duration_s, Path(workdir), firmware_stub_command)
+        light_ticks, light_wall_s = lockstep_run(
+            duration_s, Path(workdir), light_controller_command
+        )
+    rate, light = ticks / wall_s, light_ticks / light_wall_s
+    return {
+        "lockstep_ticks_per_s": rate,
+        "lockstep_realtime_factor": rate / CONTROL_RATE_HZ,
+        "pymavlink_floor_ticks_per_s": floor,
+        "lockstep_vs_floor": rate / floor,
+        "lockstep_light_controller_ticks_per_s": light,
+        "lockstep_light_vs_floor": light / floor,
+    }
+
+
+target("lockstep_vs_floor", ">=", 0.68, "lockstep at least 0.68x the bare pymavlink floor")
