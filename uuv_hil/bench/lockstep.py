@@ -196,12 +196,16 @@ def floor_run(ticks: int) -> float:
 def lockstep(quick: bool) -> Figures:
     """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink."""
     duration_s = 20.0 if quick else 120.0
-    floor = floor_run(round(duration_s * CONTROL_RATE_HZ))
+    floor_ticks = round(duration_s * CONTROL_RATE_HZ / 3)
+    floors = [floor_run(floor_ticks)]
     with tempfile.TemporaryDirectory(prefix="uuv-hil-bench-") as workdir:
         ticks, wall_s = lockstep_run(duration_s, Path(workdir), firmware_stub_command)
+        floors.append(floor_run(floor_ticks))
         light_ticks, light_wall_s = lockstep_run(
             duration_s, Path(workdir), light_controller_command
         )
+        floors.append(floor_run(floor_ticks))
+    floor = max(floors)  # best of before, between and after: another job only lowers it
     rate, light = ticks / wall_s, light_ticks / light_wall_s
     return {
         "lockstep_ticks_per_s": rate,
