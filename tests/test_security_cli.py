@@ -1,0 +1,138 @@
+"""`uuv-hil sim --signing-key` as a user runs it: key-file refusal, a signing client set up
+exactly as MAVProxy's `signing key` does (pymavlink's setup_signing), an unsigned intruder,
+and a log that records the refusals but never the key. Real processes on 127.0.0.1; waits
+are bounded and no assertion depends on how long something took."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire protocol
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.signing import accept_unsigned, key_from_passphrase
+from tests.conftest import ROOT, VEHICLES, run_cli
+from tests.test_ardusub_support import free_udp_port
+from uuv_hil import cli
+from uuv_hil.commands import sim
+from uuv_hil.recording.logfile import metadata_records, open_log
+from uuv_hil.transport.memory import MemoryLink
+from uuv_hil.transport.udp import normalise
+
+PASSPHRASE = "sim-cli-test-passphrase-42"
+ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+
+
+def key_file(tmp_path: Path, mode: int = 0o600) -> Path:
+    path = tmp_path / "lab.key"
+    path.write_text(PASSPHRASE + "\n")
+    os.chmod(path, mode)
+    return path
+
+
+@pytest.mark.timeout(60)
+def test_sim_refuses_a_key_file_others_can_read(tmp_path):
+    key = key_file(tmp_path, 0o644)
+    vehicle = str(VEHICLES / "bluerov2.toml")
+    result = run_cli("sim", "--vehicle", vehicle, "--signing-key", str(key), "--no-log")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert str(key) in lines[0] and f"chmod 600 {key}" in lines[0]
+
+
+def wait_for(conn, predicate, poke, timeout_s: float = 20.0):
+    """The first message satisfying predicate, calling poke() about every 0.5 s."""
+    deadline = time.monotonic() + timeout_s
+    next_poke = 0.0
+    while time.monotonic() < deadline:
+        if time.monotonic() >= next_poke:
+            poke()
+            next_poke = time.monotonic() + 0.5
+        msg = conn.recv_match(blocking=True, timeout=0.1)
+        if msg is not None and predicate(msg):
+            return msg
+    raise AssertionError("condition not met within the bound")
+
+
+def arm_command(arm: bool) -> mavlink.MAVLink_command_long_message:
+    return mavlink.MAVLink_command_long_message(1, 1, ARM, 0, float(arm), 0, 0, 0, 0, 0, 0)
+
+
+@pytest.mark.timeout(90)
+def test_signed_session_refuses_an_unsigned_client_and_keeps_the_key_out_of_the_log(tmp_path):
+    key = key_file(tmp_path)
+    log = tmp_path / "signed.mcap"
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uuv_hil", "sim", "--vehicle", str(VEHICLES / "bluerov2.toml"),
+         "--mavlink", f"udpin:127.0.0.1:{port}", "--duration", "8", "--log", str(log),
+         "--signing-key", str(key)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    gcs.setup_signing(key_from_passphrase(PASSPHRASE), True, accept_unsigned)  # as MAVProxy
+    intruder = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
+    try:
+
+        def beat() -> None:  # heartbeat and neutral sticks: no failsafe disarms it
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+            gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
+
+        wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
+        arm_gcs = lambda: (beat(), gcs.mav.send(arm_command(True)))  # noqa: E731
+        wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128, arm_gcs)
+        # The intruder's disarm never lands; its frames are counted (NAMED_VALUE_FLOAT).
+        disarm = lambda: (beat(), intruder.mav.send(arm_command(False)))  # noqa: E731
+        refused = wait_for(
+            gcs, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "REFUSED", disarm
+        )
+        assert refused.value >= 1
+        heartbeat = wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
+        assert heartbeat.base_mode & 128  # still armed
+        _, stderr = proc.communicate(timeout=40)
+    finally:
+        proc.kill()
+        gcs.close()
+        intruder.close()
+    assert proc.returncode == 0, stderr
+    assert "refused" in stderr and "COMMAND_LONG from 255/" in stderr and "unsigned" in stderr
+    assert gcs.mav.signing.badsig_count == 0 and gcs.mav.signing.goodsig_count > 20
+    raw = log.read_bytes()
+    secret = key_from_passphrase(PASSPHRASE)
+    for leak in (PASSPHRASE.encode(), secret, secret.hex().encode(), secret[:8]):
+        assert leak not in raw
+    with open_log(log) as reader:
+        run = metadata_records(reader)["run"]
+        events = [
+            m.message for _, c, _, m in reader.iter_decoded_messages() if c.topic == "/events"
+        ]
+    assert f"--signing-key {key}" in run["command_line"]  # the path, not what it holds
+    assert any(e.startswith("refused ") and "unsigned" in e for e in events), events
+
+
+def test_sim_warns_when_it_listens_on_every_interface(monkeypatch, caplog):
+    """The warning path of `uuv-hil sim`, with an in-memory link: no socket is opened."""
+
+    class FakeUdpLink(MemoryLink):
+        def __init__(self, link_id: int, connection: str) -> None:
+            super().__init__(link_id)
+            self.connection = normalise(connection)
+
+    monkeypatch.setattr(sim, "UdpLink", FakeUdpLink)
+    vehicle = str(VEHICLES / "bluerov2.toml")
+    code = cli.main(["sim", "--vehicle", vehicle, "--mavlink", "udpin:0.0.0.0:14770",
+                     "--duration", "0.01", "--no-log"])  # fmt: skip
+    assert code == 0
+    assert "udpin binds every interface" in caplog.text
+    # Outside pytest nobody configures logging: the warning still reaches stderr.
+    script = "from uuv_hil.transport.udp import normalise; normalise('udpin:0.0.0.0:14770')"
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert "udpin binds every interface" in result.stderr
