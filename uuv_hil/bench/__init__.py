@@ -4,7 +4,16 @@ Importing this package registers every measurement; add a new one by writing a m
 an `@measurement` function and its `target`s, and importing it here.
 """
 
-from uuv_hil.bench import lockstep, physics, sweep
+from uuv_hil.bench import lockstep, mcap, physics, sweep
 from uuv_hil.bench.registry import MEASUREMENTS, TARGETS, format_report, run_bench
 
-__all__ = ["MEASUREMENTS", "TARGETS", "format_report", "lockstep", "physics", "run_bench", "sweep"]
+__all__ = [
+    "MEASUREMENTS",
+    "TARGETS",
+    "format_report",
+    "lockstep",
+    "mcap",
+    "physics",
+    "run_bench",
+    "sweep",
+]
