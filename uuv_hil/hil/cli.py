@@ -7,6 +7,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from firmware_stub.config import ConfigError
+from firmware_stub.signing import FLAG as SIGNING_FLAG
+from firmware_stub.signing import load_key
 from uuv_hil.hil.junit import JUnitReport
 from uuv_hil.hil.links import DEFAULT_EXTERNAL_CONNECTION, UdpLink
 from uuv_hil.hil.lockstep import DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_TIMEOUT_S, LockstepOptions
@@ -60,6 +63,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="wall time to wait for a controller to connect and arm "
         f"(default {DEFAULT_CONNECT_TIMEOUT_S:g} s)",
     )
+    p.add_argument(
+        SIGNING_FLAG,
+        type=Path,
+        metavar="FILE",
+        help="--controller external: MAVLink 2 signing with the passphrase in FILE (chmod 600; "
+        "docs/security.md); unsigned or wrongly signed frames are refused",
+    )
 
 
 class HilRun:
@@ -70,7 +80,10 @@ class HilRun:
         self.junit = JUnitReport()
         self.external = args.controller == "external"
         self.transport = "mavlink-lockstep" if self.external else args.transport
-        self.options = LockstepOptions(args.lockstep_timeout, args.connect_timeout)
+        if args.signing_key and not self.external:
+            raise ConfigError(args.signing_key, SIGNING_FLAG, "needs --controller external")
+        key = load_key(args.signing_key) if args.signing_key else None
+        self.options = LockstepOptions(args.lockstep_timeout, args.connect_timeout, key)
         self.link = UdpLink(args.mavlink) if self.external else None
 
     def scenario(self, scenario: Scenario) -> Scenario:

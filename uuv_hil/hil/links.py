@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.config import ConfigError
 from firmware_stub.hil import CONTROLLER_COMPID, CONTROLLER_SYSID, LockstepController
+from uuv_hil.transport.udp import warn_if_every_interface
 
 DEFAULT_EXTERNAL_CONNECTION = "udpin:127.0.0.1:14560"
 MAX_DATAGRAM = 65535
@@ -61,6 +62,7 @@ def _udp_address(connection: str) -> tuple[str, int]:
         raise ConfigError(
             "--mavlink", connection, "expected udpin:HOST:PORT (the simulator listens there)"
         )
+    warn_if_every_interface(kind, host)
     return host, int(port)
 
 

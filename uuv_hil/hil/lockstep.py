@@ -22,11 +22,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.control_law import Demand
 from firmware_stub.hil import decode_demand
+from firmware_stub.signing import SIGNATURE_REFUSED, SigningKey, describe_refused, new_signing, sign
 from firmware_stub.telemetry import EARTH_RADIUS_M
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.hil.links import Link, frame_parser
 from uuv_hil.model.kinematics import rotation_from_quaternion
 from uuv_hil.model.plant import VehicleState
+from uuv_hil.signing import RefusalReporter
 
 Message = mavlink.MAVLink_message
 SYSID, COMPID = 1, 1
@@ -49,14 +51,17 @@ class LockstepError(RuntimeError):
 
 class MavlinkLog(Protocol):
     def mavlink(self, time_s: float, direction: str, raw: bytes) -> None: ...
+    def event(self, time_s: float, level: str, text: str) -> None: ...
 
 
 @dataclass(frozen=True)
 class LockstepOptions:
-    """How long to wait: for each tick's answer, and for a controller to connect and arm."""
+    """How long to wait: for each tick's answer, and for a controller to connect and arm;
+    with a signing key, frames are signed and unsigned or wrongly signed ones refused."""
 
     timeout_s: float = DEFAULT_TIMEOUT_S
     connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
+    signing_key: SigningKey | None = None
 
 
 def _int16(value: float) -> int:
@@ -128,6 +133,13 @@ class LockstepSession:
         self.time_s = 0.0
         self._encoder = mavlink.MAVLink(None, SYSID, COMPID)
         self._parser = frame_parser()
+        if options.signing_key is not None:
+            signing = new_signing(options.signing_key)
+            sign(self._encoder, signing)
+            sign(self._parser, signing)
+        self.refused_frames = 0
+        self._last_refusal = ""
+        self._refusals = RefusalReporter(log, "uuv-hil run")
         self._next_heartbeat_s = 0.0
         self._controller: tuple[int, int] | None = None
 
@@ -148,7 +160,7 @@ class LockstepSession:
                 )
                 raise LockstepError(
                     f"lockstep: no controller connected within "
-                    f"{self.options.connect_timeout_s:g} s ({heard})"
+                    f"{self.options.connect_timeout_s:g} s ({heard}){self._refused_note()}"
                 )
             if now >= next_heartbeat:
                 self._send(self._heartbeat())
@@ -194,7 +206,15 @@ class LockstepSession:
                 f"; {self.stale_answers} answers echoed other ticks "
                 f"(last time_usec {self._last_stale_usec})"
             )
-        return text
+        return text + self._refused_note()
+
+    def _refused_note(self) -> str:
+        if not self.refused_frames:
+            return ""
+        return (
+            f"; {self.refused_frames} frames refused ({self._last_refusal}): "
+            "do both sides use the same --signing-key?"
+        )
 
     def _handle_all(self, data: bytes, tick: int | None) -> list[Message]:
         """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them."""
@@ -204,11 +224,15 @@ class LockstepSession:
             kind = msg.get_type()
             if kind == "HIL_ACTUATOR_CONTROLS":
                 answers.append(msg)
+            elif kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
+                self.refused_frames += 1
+                self._last_refusal = describe_refused(bytes(msg.data))
             elif kind == "HEARTBEAT" and self._controller is None:
                 self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
                 self._send(self._heartbeat())
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 self._command(msg, tick)
+        self._refusals.update(self.time_s, self.refused_frames, self._last_refusal)
         return answers
 
     def _command(self, msg: Message, tick: int | None) -> None:

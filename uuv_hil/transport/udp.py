@@ -43,9 +43,14 @@ def normalise(connection: str) -> str:
         if scheme not in SERVER_SCHEMES:
             raise ConfigError("--mavlink", "", f"{connection!r}: {scheme} needs a host")
         host = LOOPBACK
+    warn_if_every_interface(scheme, host)
+    return f"{scheme}:{host}:{port}"
+
+
+def warn_if_every_interface(scheme: str, host: str) -> None:
+    """A server endpoint on 0.0.0.0 is reachable from the network: say so."""
     if host == "0.0.0.0" and scheme in SERVER_SCHEMES:
         log.warning("%s binds every interface: the vehicle is reachable from the network", scheme)
-    return f"{scheme}:{host}:{port}"
 
 
 class UdpLink(FrameLink):
