@@ -4,7 +4,7 @@ Importing this package registers every measurement; add a new one by writing a m
 an `@measurement` function and its `target`s, and importing it here.
 """
 
-from uuv_hil.bench import lockstep, mcap, physics, sweep
+from uuv_hil.bench import lockstep, mcap, physics, realtime, sweep
 from uuv_hil.bench.registry import MEASUREMENTS, TARGETS, format_report, run_bench
 
 __all__ = [
@@ -14,6 +14,7 @@ __all__ = [
     "lockstep",
     "mcap",
     "physics",
+    "realtime",
     "run_bench",
     "sweep",
 ]

@@ -93,7 +93,7 @@ def lockstep_run(
         )
     )
     log = workdir / "bench_lockstep.mcap"
-    port = _free_udp_port()
+    port = free_udp_port()
     sim = subprocess.Popen(
         [
             *(sys.executable, "-m", "uuv_hil", "run", str(scenario), "--controller", "external"),
@@ -118,7 +118,7 @@ def lockstep_run(
     return _state_publish_span(log)
 
 
-def _free_udp_port() -> int:
+def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -144,7 +144,7 @@ def _floor_controller(port: int) -> None:
 
 def floor_run(ticks: int) -> float:
     """Ticks per second of the bare pymavlink ping-pong with a controller process."""
-    port = _free_udp_port()
+    port = free_udp_port()
     sim = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
     controller = multiprocessing.get_context("spawn").Process(
         target=_floor_controller, args=(port,)

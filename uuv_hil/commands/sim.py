@@ -19,6 +19,7 @@ from firmware_stub.signing import load_key
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.ardusub.sensors import Home
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.loop_stats import LoopStats
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.frames import FrameHook
@@ -30,7 +31,7 @@ MAX_LAG_S = 0.2  # if the plant falls further behind the wall clock, simulated t
 MAX_DT_S = 0.05
 STATE_LOG_RATE_HZ = 50.0  # vehicle state samples in the log, per simulated second
 
-Runner = Callable[[Router, float | None], None]
+Runner = Callable[[Router, float | None, LoopStats | None], None]
 # Timing modes: flag -> help; RUNNERS (below run_realtime) maps each to its loop.
 TIMING_FLAGS = {"realtime": "advance simulated time with the wall clock (default)"}
 
@@ -87,6 +88,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="MCAP log of the session (default logs/<UTC timestamp>_sim_<vehicle>.mcap)",
     )
     log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    p.add_argument(
+        "--stats-json",
+        type=Path,
+        metavar="PATH",
+        help="at exit, write the loop's timing here: lateness percentiles, end-time drift, "
+        "CPU and memory (what `uuv-hil bench` reads)",
+    )
     p.set_defaults(func=main)
 
 
@@ -151,14 +159,25 @@ def open_sim_log(args: argparse.Namespace, vehicle: Vehicle, seed: int) -> Recor
     )
 
 
-def run_realtime(router: Router, duration_s: float | None) -> None:
-    """Advance simulated time with the wall clock; slip (and say so) if the plant can't keep up."""
+def run_realtime(router: Router, duration_s: float | None, stats: LoopStats | None = None) -> None:
+    """Advance simulated time with the wall clock; slip (and say so) if the plant can't keep up.
+
+    Iterations are due every TICK_S on a fixed schedule (absolute due times, so sleep
+    overshoot never accumulates); a late one runs at once, and after a stall the schedule
+    moves on to the next slot instead of running the missed ones in a burst.
+    """
     router.pump(router.vehicle.plant.dt_s)  # the first step compiles the plant's kernel
     start = time.monotonic() - router.vehicle.time_s
+    due = time.monotonic()
     slipped_s = 0.0
     warned = False
+    if stats is not None:
+        stats.begin()
     while True:
-        now_s = time.monotonic() - start - slipped_s
+        woke = time.monotonic()
+        if stats is not None:
+            stats.late(woke - due)
+        now_s = woke - start - slipped_s
         behind = now_s - router.vehicle.time_s
         if behind > MAX_LAG_S:
             slipped_s += behind - MAX_LAG_S
@@ -168,9 +187,15 @@ def run_realtime(router: Router, duration_s: float | None) -> None:
                 warned = True
         if duration_s is not None and now_s >= duration_s:
             router.pump(duration_s)
+            if stats is not None:
+                stats.drift_s = time.monotonic() - start - duration_s
             return
         router.pump(now_s)
-        time.sleep(max(0.0, TICK_S - (time.monotonic() - start - slipped_s - now_s)))
+        due += TICK_S
+        now = time.monotonic()
+        if now > due + TICK_S:
+            due += (now - due) // TICK_S * TICK_S
+        time.sleep(max(0.0, due - now))
 
 
 RUNNERS: dict[str, Runner] = {"realtime": run_realtime}
@@ -191,6 +216,7 @@ def main(args: argparse.Namespace) -> int:
     connections = args.mavlink or list(DEFAULT_ENDPOINTS)
     links = []
     recorder = None
+    stats = LoopStats() if args.stats_json else None
     try:
         for i, connection in enumerate(connections):
             links.append(UdpLink(i, connection))
@@ -209,8 +235,10 @@ def main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         with raise_on_sigterm():
-            RUNNERS[args.timing](router, duration)
+            RUNNERS[args.timing](router, duration, stats)
     finally:
+        if stats is not None:
+            stats.write(args.stats_json)
         for link in links:
             link.close()
         if recorder:
