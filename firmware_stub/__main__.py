@@ -21,8 +21,16 @@ from firmware_stub.control_law import PDLaw
 from firmware_stub.controller import PDController
 from firmware_stub.field import OUTPUTS, ThrusterCommands, fly, neutralise, serve_lockstep
 from firmware_stub.hil import LockstepController
-from firmware_stub.link import MODE_MANUAL, LinkError, VehicleLink
+from firmware_stub.link import (
+    MODE_MANUAL,
+    VEHICLE_LOST_S,
+    LinkError,
+    VehicleLink,
+    VehicleLostError,
+)
 from firmware_stub.mission import Mission, load_mission, parse_setpoint
+from firmware_stub.signing import FLAG as SIGNING_FLAG
+from firmware_stub.signing import load_key
 from firmware_stub.vehicle import load_vehicle
 
 DEFAULT_VEHICLE = Path("configs/vehicles/thesis_uuv.toml")
@@ -88,6 +96,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
     p.add_argument("--connect-timeout", type=_positive, default=30.0, metavar="S")
+    p.add_argument(
+        SIGNING_FLAG,
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing with the passphrase in FILE (chmod 600), as the vehicle's",
+    )
     return p
 
 
@@ -106,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--output", "rc-passthrough", "lockstep ticks are answered by HIL")
         if args.output == "rc-passthrough" and len(channels) != vehicle.n_thrusters:
             raise ConfigError("--rc-channels", "", f"{vehicle.name} needs {vehicle.n_thrusters}")
+        key = load_key(args.signing_key) if args.signing_key else None
     except ConfigError as exc:
         print(f"python -m firmware_stub: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -115,19 +130,30 @@ def main(argv: list[str] | None = None) -> int:
     law = PDLaw(pd, mission, "wrench" if wrench else "thrusters", scale_saturation=limited)
     commands = ThrusterCommands(vehicle, args.output, channels)
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
-    link = VehicleLink(args.connect)
+    # Lockstep: the simulator owns time and may pause between runs, so silence is no loss.
+    lost_after_s = None if args.lockstep else VEHICLE_LOST_S
+    link = VehicleLink(args.connect, signing_key=key, lost_after_s=lost_after_s)
     armed_by_us = False
     try:
         if args.lockstep:
             serve_lockstep(link, LockstepController(vehicle, law), args.duration)
             return EXIT_OK
-        link.wait_vehicle(args.connect_timeout)
-        link.request_telemetry(args.rate)
-        link.set_mode(MODE_MANUAL)
-        link.arm()
-        armed_by_us = True
-        print(f"armed {vehicle.name}, flying {args.output} at {args.rate:g} Hz", flush=True)
-        fly(link, law, commands, args.rate, args.duration)
+        end_s = None if args.duration is None else link.clock() + args.duration
+        while end_s is None or link.clock() < end_s:
+            try:
+                link.wait_vehicle(args.connect_timeout)
+                link.request_telemetry(args.rate)
+                link.set_mode(MODE_MANUAL)
+                link.arm()
+                armed_by_us = True
+                print(f"armed {vehicle.name}, flying {args.output} at {args.rate:g} Hz", flush=True)
+                fly(link, law, commands, args.rate, None if end_s is None else end_s - link.clock())
+                return EXIT_OK
+            except VehicleLostError as exc:
+                # It disarms itself without us (pilot-input failsafe); re-arm when it is back.
+                neutralise(link, commands)
+                armed_by_us = False
+                print(f"{exc}: stopped commanding, waiting for it to return", flush=True)
         return EXIT_OK
     except KeyboardInterrupt:
         return EXIT_OK

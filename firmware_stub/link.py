@@ -3,11 +3,15 @@
 Only what ArduSub offers is used: HEARTBEAT, MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM,
 MAV_CMD_SET_MESSAGE_INTERVAL, telemetry, and RC_CHANNELS_OVERRIDE (or, for the simulator,
 HIL_ACTUATOR_CONTROLS). The controller is sysid 255, compid 191, a GCS-type peer.
+With a signing key every frame is signed and unsigned or wrongly signed ones are dropped
+(counted). With `lost_after_s`, `poll` raises VehicleLostError once a vehicle that was there has
+sent nothing for that long (the simulator or the autopilot died, or the link did).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 
@@ -24,10 +28,14 @@ from firmware_stub.hil import (
     controller_heartbeat,
     is_vehicle_heartbeat,
 )
+from firmware_stub.signing import SIGNATURE_REFUSED, SigningKey, describe_refused, new_signing, sign
 
 Message = mavlink.MAVLink_message
 HEARTBEAT_PERIOD_S = 1.0
 COMMAND_RETRY_S = 1.0
+# Silence after which a vehicle counts as gone: HEARTBEAT is 1 Hz and telemetry comes at the
+# control rate, so 2.5 s is over two missed heartbeats and the loss is known within 3 s.
+VEHICLE_LOST_S = 2.5
 MODE_MANUAL = 19
 TELEMETRY = (
     mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,
@@ -41,21 +49,36 @@ class LinkError(Exception):
     """The vehicle did not do what was asked (no heartbeat, arming refused): one line."""
 
 
+class VehicleLostError(LinkError):
+    """The vehicle has been silent for `lost_after_s`."""
+
+
 class VehicleLink:
     """One pymavlink connection, a heartbeat of our own, commands that wait for their ACK."""
 
-    def __init__(self, connection: str, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        connection: str,
+        clock: Callable[[], float] = time.monotonic,
+        signing_key: SigningKey | None = None,
+        lost_after_s: float | None = None,
+    ) -> None:
         self.connection = connection
         self.clock = clock
+        self.lost_after_s = lost_after_s
         self.master = mavutil.mavlink_connection(
             connection,
             source_system=CONTROLLER_SYSID,
             source_component=CONTROLLER_COMPID,
             dialect="ardupilotmega",  # MAVLink 2 with MAVLINK20 set
         )
+        if signing_key is not None:
+            sign(self.master.mav, new_signing(signing_key))
         self.target_system = 1
         self.vehicle_armed = False
         self.last_vehicle_heartbeat_s = -float("inf")
+        self.last_vehicle_message_s = -float("inf")
+        self.refused_frames = 0
         self.statustext = ""
         self._next_heartbeat_s = -float("inf")
 
@@ -69,11 +92,28 @@ class VehicleLink:
         msgs = [first] if first is not None else []
         while (msg := self.master.recv_match(blocking=False)) is not None:
             msgs.append(msg)
-        return [m for m in msgs if self._note(m)]
+        msgs = [m for m in msgs if self._note(m)]
+        self._check_alive()
+        return msgs
+
+    def _check_alive(self) -> None:
+        silent_s = self.clock() - self.last_vehicle_message_s
+        seen = self.last_vehicle_heartbeat_s > -float("inf")
+        if self.lost_after_s is None or not seen or silent_s <= self.lost_after_s:
+            return
+        self.last_vehicle_heartbeat_s = -float("inf")  # wait_vehicle waits for it anew
+        self.vehicle_armed = False
+        raise VehicleLostError(
+            f"vehicle lost: nothing from system {self.target_system} for {silent_s:.1f} s"
+        )
 
     def _note(self, msg: Message) -> bool:
         """Track the vehicle's heartbeat, arming and STATUSTEXT; False for other senders."""
         if msg.get_type() == "BAD_DATA":
+            if msg.reason == SIGNATURE_REFUSED:
+                self.refused_frames += 1
+                if self.refused_frames == 1:
+                    print(f"refused {describe_refused(bytes(msg.data))}", file=sys.stderr)
             return False
         if is_vehicle_heartbeat(msg):
             self.target_system = msg.get_srcSystem()
@@ -81,7 +121,10 @@ class VehicleLink:
             self.last_vehicle_heartbeat_s = self.clock()
         elif msg.get_type() == "STATUSTEXT":
             self.statustext = msg.text
-        return msg.get_srcSystem() == self.target_system
+        from_vehicle = msg.get_srcSystem() == self.target_system
+        if from_vehicle:
+            self.last_vehicle_message_s = self.clock()
+        return from_vehicle
 
     def heartbeat_if_due(self) -> None:
         now = self.clock()
@@ -94,7 +137,15 @@ class VehicleLink:
         deadline = self.clock() + timeout_s
         while self.last_vehicle_heartbeat_s == -float("inf"):
             if self.clock() >= deadline:
-                raise LinkError(f"no vehicle HEARTBEAT on {self.connection} within {timeout_s:g} s")
+                refused = (
+                    f" ({self.refused_frames} frames refused: unsigned or wrongly signed; "
+                    "the same --signing-key on both sides?)"
+                    if self.refused_frames
+                    else ""
+                )
+                raise LinkError(
+                    f"no vehicle HEARTBEAT on {self.connection} within {timeout_s:g} s{refused}"
+                )
             self.poll(min(0.2, deadline - self.clock()))
 
     def command(self, msg: Message, timeout_s: float) -> int:
