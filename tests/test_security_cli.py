@@ -136,3 +136,60 @@ def test_sim_warns_when_it_listens_on_every_interface(monkeypatch, caplog):
     script = "from uuv_hil.transport.udp import normalise; normalise('udpin:0.0.0.0:14770')"
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert "udpin binds every interface" in result.stderr
+
+
+@pytest.mark.timeout(60)
+def test_controller_refuses_a_key_file_others_can_read(tmp_path):
+    key = key_file(tmp_path, 0o640)
+    result = subprocess.run(
+        [sys.executable, "-m", "firmware_stub", "--connect", "udpout:127.0.0.1:9",
+         "--signing-key", str(key)],
+        cwd=ROOT, capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"chmod 600 {key}" in lines[0] and str(key) in lines[0]
+
+
+def lockstep_run(tmp_path: Path, run_key: Path, controller_key: Path) -> tuple:
+    """`uuv-hil run --controller external` against `python -m firmware_stub --lockstep`."""
+    port = free_udp_port()
+    scenario = ROOT / "configs/scenarios/thesis/pd_thrusters_case1.toml"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "uuv_hil", "run", str(scenario), "--controller", "external",
+         "--mavlink", f"udpin:127.0.0.1:{port}", "--signing-key", str(run_key),
+         "--connect-timeout", "8", "--log", str(tmp_path / "run.mcap")],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    controller = subprocess.Popen(
+        [sys.executable, "-m", "firmware_stub", "--connect", f"udpout:127.0.0.1:{port}",
+         "--lockstep", "--signing-key", str(controller_key), "--duration", "12"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        out, err = run.communicate(timeout=40)
+        controller.communicate(timeout=40)
+    finally:
+        for process in (run, controller):
+            process.kill()
+    return run.returncode, out, err
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_run_signed_both_ways(tmp_path):
+    key = key_file(tmp_path)
+    code, out, err = lockstep_run(tmp_path, key, key)
+    assert code == 0, err
+    assert "PASS" in out and "refused" not in err
+    assert PASSPHRASE.encode() not in (tmp_path / "run.mcap").read_bytes()
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_run_refuses_a_controller_with_another_key(tmp_path):
+    other = tmp_path / "other.key"
+    other.write_text("another passphrase\n")
+    os.chmod(other, 0o600)
+    code, _, err = lockstep_run(tmp_path, key_file(tmp_path), other)
+    assert code == 1
+    assert "no controller connected within 8 s" in err
+    assert "frames refused (HEARTBEAT from 255/191: bad signature or replayed)" in err
