@@ -65,19 +65,12 @@ def stop(process: subprocess.Popen) -> tuple[int, str, str]:
     return process.returncode, out, err
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.timeout(90)
 def test_runs_with_only_numpy_and_pymavlink_and_flies_a_thesis_case() -> None:
     """The Pi controller, refused every simulator dependency, flies pd_wrench_case2 in lockstep."""
-    port = free_port()
-    link = UdpLink(f"udpin:127.0.0.1:{port}")
+    link = UdpLink("udpin:127.0.0.1:0")
     controller = firmware(
-        "--connect", f"udpout:127.0.0.1:{port}", "--lockstep", "--output", "hil-wrench",
+        "--connect", f"udpout:127.0.0.1:{link.port}", "--lockstep", "--output", "hil-wrench",
         "--setpoint", "x=5", "--vehicle", str(VEHICLES / "thesis_uuv.toml"), isolated=True,
     )  # fmt: skip
     try:

@@ -158,7 +158,7 @@ def _free_port() -> int:
 @pytest.mark.timeout(30)
 def test_no_external_controller_times_out() -> None:
     scenario = lockstep(THESIS_SCENARIOS / "pd_wrench_case1.toml")
-    link = UdpLink(f"udpin:127.0.0.1:{_free_port()}")
+    link = UdpLink("udpin:127.0.0.1:0")
     started = time.monotonic()
     with pytest.raises(LockstepError, match="no controller HEARTBEAT arrived"):
         run_scenario(scenario, link=link, lockstep=LockstepOptions(connect_timeout_s=0.5))
