@@ -65,7 +65,7 @@ class LockstepOptions:
 
 
 def _int16(value: float) -> int:
-    return int(np.clip(round(value), -32768, 32767))
+    return min(max(round(value), -32768), 32767)  # plain ints: np.clip costs ~5 us a call
 
 
 def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
@@ -76,21 +76,22 @@ def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
     for controllers that read only it. It is the tick's last frame: the one to answer.
     """
     q = state.quaternion
-    v_ned = _velocity_ned(state)
+    v_ned = _velocity_ned(state).tolist()
     lat0, lon0 = HOME_LAT_LON_DEG
     lat = lat0 + math.degrees(state.eta[0] / EARTH_RADIUS_M)
     lon = lon0 + math.degrees(state.eta[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
-    accel_mg = state.nu_dot[:3] * _MG_PER_M_S2
+    accel_mg = (state.nu_dot[:3] * _MG_PER_M_S2).tolist()
+    rates = state.nu[3:].tolist()
     return [
         mavlink.MAVLink_local_position_ned_message(
-            time_usec // 1000, *(float(v) for v in state.eta[:3]), *(float(v) for v in v_ned)
+            time_usec // 1000, *state.eta[:3].tolist(), *v_ned
         ),
         mavlink.MAVLink_hil_state_quaternion_message(
             time_usec=time_usec,
-            attitude_quaternion=[float(c) for c in q],
-            rollspeed=float(state.nu[3]),
-            pitchspeed=float(state.nu[4]),
-            yawspeed=float(state.nu[5]),
+            attitude_quaternion=q.tolist(),
+            rollspeed=rates[0],
+            pitchspeed=rates[1],
+            yawspeed=rates[2],
             lat=round(lat * 1e7),
             lon=round(lon * 1e7),
             alt=round(-state.eta[2] * 1000),
@@ -172,11 +173,15 @@ class LockstepSession:
     def exchange(self, tick: int, state: VehicleState, time_usec: int) -> Demand:
         """Send tick `tick`'s state and return the controller's answer for it."""
         self.time_s = state.time_s
+        messages = state_messages(state, time_usec)
         if state.time_s >= self._next_heartbeat_s:
-            self._send(self._heartbeat())
+            messages.insert(0, self._heartbeat())
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
-        for msg in state_messages(state, time_usec):
-            self._send(msg)
+        frames = [msg.pack(self._encoder) for msg in messages]
+        for frame in frames:
+            self.link.send(frame)
+        for frame in frames:  # logged while the controller works out its answer
+            self._log("from_vehicle", frame)
         deadline = self.clock() + self.options.timeout_s
         while True:
             remaining = deadline - self.clock()
