@@ -42,6 +42,7 @@ TELEMETRY = (
     mavlink.MAVLINK_MSG_ID_ATTITUDE,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD,
 )
 
 
@@ -103,6 +104,9 @@ class VehicleLink:
             return
         self.last_vehicle_heartbeat_s = -float("inf")  # wait_vehicle waits for it anew
         self.vehicle_armed = False
+        # A restarted vehicle signs from its own clock, which may lag the timestamps its
+        # last run had reached; new streams are still held to a minute of our clock.
+        self.master.mav.signing.stream_timestamps.clear()
         raise VehicleLostError(
             f"vehicle lost: nothing from system {self.target_system} for {silent_s:.1f} s"
         )
