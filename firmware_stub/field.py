@@ -24,7 +24,7 @@ Message = mavlink.MAVLink_message
 OUTPUTS = ("hil-actuators", "hil-wrench", "rc-passthrough")
 STALE_S = 0.5
 STATE_MESSAGES = frozenset(
-    {"HIL_STATE_QUATERNION", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"}
+    {"HIL_STATE_QUATERNION", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD"}
 )
 RC_CHANNELS = 18
 RC_NEUTRAL_US, RC_IGNORE = 1500, 0  # ch1-8 neutral pilot input; ch9-18: 0 = not overridden

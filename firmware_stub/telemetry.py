@@ -4,9 +4,9 @@ Each quantity takes the best source the vehicle has offered so far, so a stream 
 coarser message never overwrites a finer one:
 - attitude and body rates: HIL_STATE_QUATERNION or ATTITUDE (both float32);
 - position and velocity: LOCAL_POSITION_NED (float32, NED from the EKF origin) beats
-  GLOBAL_POSITION_INT (depth from relative_alt in mm, velocity in cm/s; no horizontal
-  position) beats HIL_STATE_QUATERNION (lat/lon 1e-7 deg, about 1 cm, relative to its
-  first fix; velocity in cm/s).
+  depth alone — VFR_HUD (depth = -alt, down rate = -climb, float32) or GLOBAL_POSITION_INT
+  (depth from relative_alt in mm) — which beats HIL_STATE_QUATERNION (lat/lon 1e-7 deg,
+  about 1 cm, relative to its first fix; velocity in cm/s).
 A real ArduSub without a positioning system offers no horizontal position: then
 `horizontal_known` is False and the caller holds x, y at the setpoint (depth and attitude
 only).
@@ -21,7 +21,7 @@ import numpy as np
 from firmware_stub.vehicle_math import rotation_matrix
 
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial; flat earth is fine over a test site
-_RANK = {"HIL_STATE_QUATERNION": 1, "GLOBAL_POSITION_INT": 2, "LOCAL_POSITION_NED": 3}
+_RANK = {"HIL_STATE_QUATERNION": 1, "GLOBAL_POSITION_INT": 2, "VFR_HUD": 2, "LOCAL_POSITION_NED": 3}
 
 
 def euler_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
@@ -80,9 +80,14 @@ class StateEstimate:
             self.position_ned = np.array([msg.x, msg.y, msg.z])
             self.velocity_ned = np.array([msg.vx, msg.vy, msg.vz])
             self.horizontal_known = True
-        elif kind == "GLOBAL_POSITION_INT" and takes_position:
-            self.position_ned[2] = -msg.relative_alt * 1e-3
-            self.velocity_ned = np.array([msg.vx, msg.vy, msg.vz]) * 0.01
+        elif kind in ("GLOBAL_POSITION_INT", "VFR_HUD") and takes_position:
+            # an autopilot without LOCAL_POSITION_NED knows depth and its rate, not x, y
+            if kind == "VFR_HUD":
+                self.position_ned[2] = -msg.alt
+                self.velocity_ned = np.array([0.0, 0.0, -msg.climb])
+            else:
+                self.position_ned[2] = -msg.relative_alt * 1e-3
+            self.horizontal_known = False
         else:
             return
         if rank:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import socket
 import subprocess
@@ -16,7 +17,8 @@ from tests.conftest import ROOT, VEHICLES
 
 SIM_S = 14.0  # the vehicle sinks until armed (~1 s), is back at the setpoint by ~10 s
 HOLD_FROM_S = 10.5
-SETPOINT = np.array([0.0, 0.0, 0.5])
+TOLERANCE_M = 0.05
+STOP_LINE = re.compile(r"stopped at t = [\d.]+ s, position \(([-+\d.]+), ([-+\d.]+), ([-+\d.]+)\)")
 
 
 def free_ports(n: int) -> list[int]:
@@ -45,28 +47,39 @@ def passthrough_servos(watch: mavutil.mavfile, n_thrusters: int) -> None:
 
 
 @pytest.mark.timeout(90)
-@pytest.mark.parametrize("output", ["hil-actuators", "rc-passthrough"])
-def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(output: str) -> None:
+@pytest.mark.parametrize(
+    ("output", "position", "expected"),
+    [
+        ("hil-actuators", True, (1.0, 0.0, 0.5)),
+        ("rc-passthrough", True, (1.0, 0.0, 0.5)),
+        # no positioning (as a real ArduSub without DVL): depth held, x, y left alone
+        ("hil-actuators", False, (0.0, 0.0, 0.5)),
+    ],
+    ids=["hil-actuators", "rc-passthrough", "depth-only"],
+)
+def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(
+    output: str, position: bool, expected: tuple[float, float, float]
+) -> None:
     control_port, watch_port = free_ports(2)
     sim = subprocess.Popen(
         [sys.executable, "-m", "uuv_hil", "sim", "--realtime", "--no-log",
-         "--vehicle", str(VEHICLES / "thesis_uuv.toml"), "--position-estimate",
-         "--duration", str(SIM_S), "--mavlink", f"udpin:127.0.0.1:{control_port}",
-         "--mavlink", f"udpin:127.0.0.1:{watch_port}"],
+         "--vehicle", str(VEHICLES / "thesis_uuv.toml"), "--duration", str(SIM_S),
+         "--mavlink", f"udpin:127.0.0.1:{control_port}",
+         "--mavlink", f"udpin:127.0.0.1:{watch_port}"]
+        + (["--position-estimate"] if position else []),
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     processes = [sim]
-    watch = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{watch_port}", source_system=255
-    )  # a GCS: the simulator enforces SYSID_MYGCS
-    positions: list[tuple[float, np.ndarray]] = []
+    # a GCS (sysid 255): the simulator enforces SYSID_MYGCS for PARAM_SET
+    watch = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watch_port}", source_system=255)
+    depths: list[tuple[float, float]] = []
     try:
         if output == "rc-passthrough":
             passthrough_servos(watch, 4)
         controller = subprocess.Popen(
             [sys.executable, "-m", "firmware_stub", "--connect",
              f"udpout:127.0.0.1:{control_port}", "--vehicle", str(VEHICLES / "thesis_uuv.toml"),
-             "--setpoint", "x=0,y=0,z=0.5", "--output", output],
+             "--setpoint", "x=1,y=0,z=0.5", "--output", output],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         processes.append(controller)
@@ -76,10 +89,10 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(output: str) -> Non
             if time.monotonic() >= next_heartbeat:
                 watch.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 8, 0, 0, 0)
                 next_heartbeat = time.monotonic() + 1.0
-            msg = watch.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.5)
+            msg = watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
             if msg is not None:
-                positions.append((msg.time_boot_ms / 1000, np.array([msg.x, msg.y, msg.z])))
-        _, sim_err = sim.communicate(timeout=30)
+                depths.append((msg.time_boot_ms / 1000, -msg.relative_alt / 1000))
+        sim_out, sim_err = sim.communicate(timeout=30)
         controller.send_signal(signal.SIGTERM)
         out, err = controller.communicate(timeout=30)
     finally:
@@ -90,8 +103,11 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(output: str) -> Non
         watch.close()
     assert sim.returncode == 0, sim_err
     assert f"armed thesis_uuv, flying {output} at 50 Hz" in out, err
-    held = [p for t, p in positions if t >= HOLD_FROM_S]
-    assert len(held) >= 5, f"{len(positions)} positions, the last at {positions[-1][0]:.1f} s"
-    error = max(float(np.linalg.norm(p - SETPOINT)) for p in held)
-    assert error < 0.05, f"position error up to {error:.3f} m while holding"
-    assert max(t for t, _ in positions) >= SIM_S - 1.0
+    held = [depth for t, depth in depths if t >= HOLD_FROM_S]
+    assert len(held) >= 5, f"{len(depths)} depths, the last at {depths[-1][0]:.1f} s"
+    depth_error = max(abs(depth - expected[2]) for depth in held)
+    assert depth_error < TOLERANCE_M, f"depth error up to {depth_error:.3f} m while holding"
+    stop = STOP_LINE.search(sim_out)
+    assert stop is not None, sim_out
+    final = np.array([float(v) for v in stop.groups()])
+    assert np.linalg.norm(final - expected) < TOLERANCE_M, f"ends at {final}"
