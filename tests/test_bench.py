@@ -6,11 +6,13 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uuv_hil.bench import MEASUREMENTS, format_report, run_bench
 from uuv_hil.bench.registry import judge, measurement, target
 from uuv_hil.cli import main
+from uuv_hil.loop_stats import LoopStats
 
 PHYSICS_KEYS = (
     "physics_us_per_step",
@@ -62,3 +64,74 @@ def test_registry_refuses_duplicates_and_unknown_operators() -> None:
         measurement("physics")(lambda quick: {})
     with pytest.raises(ValueError, match="op must be one of"):
         target("physics_speedup", "==", 50.0, "not a comparison the registry knows")
+
+
+def _quick_report(tmp_path: Path, name: str) -> dict:
+    out = tmp_path / f"{name}.json"
+    assert main(["bench", "--quick", "--only", name, "--json", str(out)]) == 0
+    return json.loads(out.read_text())
+
+
+def _check_keys(report: dict, keys: tuple[str, ...], targets: set[str]) -> None:
+    assert all(math.isfinite(report[key]) for key in keys), {k: report.get(k) for k in keys}
+    assert set(report["targets"]) == targets
+
+
+@pytest.mark.timeout(120)
+def test_quick_sweep_bench_measures_both_pools(tmp_path: Path) -> None:
+    report = _quick_report(tmp_path, "sweep")
+    keys = ("sweep_variants_per_s_1_worker", "sweep_variants_per_s_2_workers", "sweep_scaling")
+    _check_keys(report, keys, {"sweep_scaling"})
+    one, two = report["sweep_variants_per_s_1_worker"], report["sweep_variants_per_s_2_workers"]
+    assert one > 0 and two > 0
+    assert report["sweep_scaling"] == pytest.approx(two / one)
+
+
+@pytest.mark.timeout(180)
+def test_quick_lockstep_bench_runs_both_controllers_and_the_floor(tmp_path: Path) -> None:
+    report = _quick_report(tmp_path, "lockstep")
+    keys = (
+        "lockstep_ticks_per_s",
+        "lockstep_realtime_factor",
+        "pymavlink_floor_ticks_per_s",
+        "lockstep_vs_floor",
+        "lockstep_light_controller_ticks_per_s",
+    )
+    _check_keys(report, keys, {"lockstep_vs_floor"})
+    rate = report["lockstep_ticks_per_s"]
+    assert rate > 0 and report["lockstep_realtime_factor"] == pytest.approx(rate / 50.0)
+    assert report["lockstep_vs_floor"] == pytest.approx(
+        rate / report["pymavlink_floor_ticks_per_s"]
+    )
+
+
+@pytest.mark.timeout(120)
+def test_quick_mcap_bench_writes_and_replays(tmp_path: Path) -> None:
+    report = _quick_report(tmp_path, "mcap")
+    _check_keys(report, ("mcap_write_msgs_per_s", "replay_10min_log_s"), {"replay_10min_log_s"})
+    assert report["mcap_write_msgs_per_s"] > 0 and report["replay_10min_log_s"] > 0
+
+
+@pytest.mark.timeout(120)
+def test_quick_realtime_bench_reads_the_loop_stats(tmp_path: Path) -> None:
+    report = _quick_report(tmp_path, "realtime")
+    targets = {f"realtime_{k}" for k in ("late_ms_p99", "drift_ms", "cpu_percent", "rss_growth_mb")}
+    _check_keys(report, (*targets, "realtime_late_ms_p50", "realtime_late_ms_max"), targets)
+    p50, p99, worst = (report[f"realtime_late_ms_{q}"] for q in ("p50", "p99", "max"))
+    assert 0.0 <= p50 <= p99 <= worst
+    assert 0.0 < report["realtime_cpu_percent"] < 200.0
+
+
+def test_loop_stats_percentiles_come_from_the_histogram() -> None:
+    stats = LoopStats()
+    rng = np.random.default_rng(7)
+    lateness_s = rng.uniform(0.0, 1e-3, 990).tolist() + [5e-3] * 9 + [0.25]
+    for late_s in [*lateness_s, -1e-4]:  # early counts as on time
+        stats.late(late_s)
+    report = stats.report()
+    assert report["iterations"] == 1001
+    assert report["late_ms_p50"] == pytest.approx(0.5, abs=0.05)
+    assert 0.99 <= report["late_ms_p99"] <= 1.01
+    assert report["late_ms_max"] == pytest.approx(250.0)
+    assert stats.percentile_ms(99.9) == pytest.approx(5.01, abs=0.011)
+    assert stats.percentile_ms(99.95) == pytest.approx(250.0)  # past the histogram's range

@@ -55,6 +55,8 @@ class LoopStats:
         if cumulative[-1] == 0:
             return 0.0
         index = int(np.searchsorted(cumulative, q / 100.0 * cumulative[-1]))
+        if index == N_BINS - 1:  # the overflow bin: only the maximum is known
+            return self.max_late_s * 1e3
         return min((index + 1) * BIN_S, self.max_late_s) * 1e3
 
     def report(self) -> dict[str, float]:
