@@ -21,8 +21,16 @@ from firmware_stub.mission import Mission, parse_setpoint
 from firmware_stub.vehicle import load_vehicle
 from tests.conftest import ROOT
 from tests.test_ardusub_support import CONFIGS, free_udp_port
-from uuv_hil.ardusub.vehicle import FORCE_ARM_MAGIC, ArduSubVehicle
-from uuv_hil.fuzz import MUTATIONS, FrameFuzzer, controller_fuzzer, feed_vehicle, vehicle_fuzzer
+from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.fuzz import (
+    MUTATIONS,
+    FrameFuzzer,
+    arm_accepted,
+    controller_fuzzer,
+    feed_vehicle,
+    valid_client_exchange,
+    vehicle_fuzzer,
+)
 from uuv_hil.hil.links import UdpLink, frame_parser
 from uuv_hil.transport.memory import MemoryLink
 from uuv_hil.transport.router import Router
@@ -63,33 +71,9 @@ def test_vehicle_endpoint_survives_fuzzing_and_counts_bad_frames():
     assert errors > FRAMES // 2  # most mutations cannot survive the CRC
     assert frames > FRAMES // 10  # extreme values and wrong lengths get through to handlers
 
-    client.client_receive()  # telemetry so far
-    client.client_send(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-    client.client_send(
-        mavlink.MAVLink_command_long_message(
-            1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, FORCE_ARM_MAGIC, 0, 0, 0, 0, 0
-        )
-    )
-    client.client_send(
-        mavlink.MAVLink_command_long_message(
-            1,
-            1,
-            mavlink.MAV_CMD_REQUEST_MESSAGE,
-            0,
-            mavlink.MAVLINK_MSG_ID_SYS_STATUS,
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-        )
-    )
-    router.pump(now_s + 1.1)
-    replies = client.client_receive()
+    replies = valid_client_exchange(router, client, now_s)
     assert of_type(replies, "HEARTBEAT")
-    acks = {m.command: m.result for m in of_type(replies, "COMMAND_ACK")}
-    assert acks[mavlink.MAV_CMD_COMPONENT_ARM_DISARM] == mavlink.MAV_RESULT_ACCEPTED
+    assert arm_accepted(replies)
     assert vehicle.armed
     status = of_type(replies, "SYS_STATUS")[-1]
     assert status.errors_comm == min(vehicle.comm_errors, 65535)

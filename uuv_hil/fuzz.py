@@ -18,7 +18,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from uuv_hil.ardusub.vehicle import COMPID, SYSID, ArduSubVehicle
+from uuv_hil.ardusub.vehicle import COMPID, FORCE_ARM_MAGIC, SYSID, ArduSubVehicle
 from uuv_hil.transport.memory import MemoryLink
 from uuv_hil.transport.router import Router
 
@@ -233,6 +233,38 @@ def feed_vehicle(
     router.pump(now_s)
     link.client_receive()
     return now_s
+
+
+def valid_client_exchange(
+    router: Router, client: MemoryLink, now_s: float
+) -> list[mavlink.MAVLink_message]:
+    """What a well-behaved GCS on client gets after a fuzz: it sends a HEARTBEAT, a forced
+    arm (PreArm checks aside: fuzzed PARAM_SETs may have changed what they check) and a
+    request for SYS_STATUS; the vehicle's replies over the next simulated second."""
+    client.client_receive()  # telemetry so far
+    for command, params in (
+        (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_ARM_MAGIC)),
+        (mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0)),
+    ):
+        client.client_send(
+            mavlink.MAVLink_command_long_message(SYSID, COMPID, command, 0, *params, 0, 0, 0, 0, 0)
+        )
+    client.client_send(
+        mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+        )
+    )
+    router.pump(now_s + 1.1)  # past the next 1 Hz HEARTBEAT
+    return client.client_receive()
+
+
+def arm_accepted(replies: list[mavlink.MAVLink_message]) -> bool:
+    return any(
+        m.get_type() == "COMMAND_ACK"
+        and m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+        and m.result == mavlink.MAV_RESULT_ACCEPTED
+        for m in replies
+    )
 
 
 def controller_fuzzer(seed: int) -> FrameFuzzer:

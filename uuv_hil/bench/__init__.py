@@ -4,13 +4,14 @@ Importing this package registers every measurement; add a new one by writing a m
 an `@measurement` function and its `target`s, and importing it here.
 """
 
-from uuv_hil.bench import lockstep, mcap, physics, realtime, sweep
+from uuv_hil.bench import fuzz, lockstep, mcap, physics, realtime, sweep
 from uuv_hil.bench.registry import MEASUREMENTS, TARGETS, format_report, run_bench
 
 __all__ = [
     "MEASUREMENTS",
     "TARGETS",
     "format_report",
+    "fuzz",
     "lockstep",
     "mcap",
     "physics",
