@@ -199,7 +199,7 @@ def floor_run(ticks: int) -> float:
 @measurement("lockstep")
 def lockstep(quick: bool) -> Figures:
     """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink."""
-    duration_s = 20.0 if quick else 120.0
+    duration_s = 10.0 if quick else 120.0
     floor_ticks = round(duration_s * CONTROL_RATE_HZ / 3)
     floors = [floor_run(floor_ticks)]
     with tempfile.TemporaryDirectory(prefix="uuv-hil-bench-") as workdir:

@@ -34,7 +34,7 @@ def _round_variants_per_s(pool: SweepPool, n_variants: int) -> float:
 @measurement("sweep")
 def sweep(quick: bool) -> Figures:
     """Sweep throughput with 1 and 2 worker processes (pd_thrusters_case2, direct)."""
-    rounds, n_variants = (2, 4) if quick else (4, 6)
+    rounds, n_variants = (2, 2) if quick else (4, 6)
     best = {1: 0.0, 2: 0.0}
     with SweepPool(1) as one, SweepPool(2) as two:
         one.warm()
