@@ -58,6 +58,19 @@ STREAM_GROUPS: dict[str, tuple[int, tuple[int, ...], float]] = {
 
 HEARTBEAT_INTERVAL_S = 1.0
 
+
+def _group_of_message() -> dict[int, str]:
+    """Message id -> the first stream group that lists it (looked up every loop iteration)."""
+    groups: dict[int, str] = {}
+    for name, (_, messages, _) in STREAM_GROUPS.items():
+        for msg_id in messages:
+            groups.setdefault(msg_id, name)
+    return groups
+
+
+GROUP_OF_MESSAGE = _group_of_message()
+STREAMED_IDS = frozenset({mavlink.MAVLINK_MSG_ID_HEARTBEAT, *GROUP_OF_MESSAGE})
+
 # Links 0..N_STREAM_PARAM_SETS-1 keep their rates in SR0_..SR3_ parameters; later links use
 # the last set (ArduPilot has one SRn_ set per serial port).
 N_STREAM_PARAM_SETS = 4
@@ -88,11 +101,11 @@ class LinkStreams:
         """Interval from the group rates alone (None when the message is not streamed)."""
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             return HEARTBEAT_INTERVAL_S
-        for name, (_, messages, _) in STREAM_GROUPS.items():
-            if msg_id in messages:
-                rate = self.group_rate_hz(name)
-                return 1.0 / rate if rate > 0 else None
-        return None
+        group = GROUP_OF_MESSAGE.get(msg_id)
+        if group is None:
+            return None
+        rate = self.group_rate_hz(group)
+        return 1.0 / rate if rate > 0 else None
 
     def interval_s(self, msg_id: int) -> float | None:
         if msg_id in self.overrides:
@@ -110,10 +123,7 @@ class LinkStreams:
         self.next_due_s.pop(msg_id, None)
 
     def scheduled_ids(self) -> set[int]:
-        ids = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, *self.overrides}
-        for _, messages, _ in STREAM_GROUPS.values():
-            ids.update(messages)
-        return ids
+        return STREAMED_IDS.union(self.overrides)
 
     def due(self, now_s: float) -> list[int]:
         """Message ids due at now_s; each keeps its phase unless it fell a period behind."""
