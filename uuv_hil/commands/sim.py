@@ -20,6 +20,7 @@ from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.ardusub.sensors import Home
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
 from uuv_hil.loop_stats import LoopStats
+from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.frames import FrameHook
@@ -217,6 +218,7 @@ def main(args: argparse.Namespace) -> int:
     links = []
     recorder = None
     stats = LoopStats() if args.stats_json else None
+    diverged: DivergenceError | None = None
     try:
         for i, connection in enumerate(connections):
             links.append(UdpLink(i, connection))
@@ -236,18 +238,32 @@ def main(args: argparse.Namespace) -> int:
         )
         with raise_on_sigterm():
             RUNNERS[args.timing](router, duration, stats)
+    except DivergenceError as exc:
+        diverged = exc
+        if recorder:
+            recorder.event(exc.time_s, "error", str(exc))
     finally:
         if stats is not None:
             stats.write(args.stats_json)
         for link in links:
             link.close()
         if recorder:
+            recorder.event(sim.time_s, "info", f"MAVLink: {comm_counts(sim)}")
             recorder.close()
             print(f"uuv-hil sim: log {recorder.path}", file=sys.stderr)
+    if diverged:
+        print(f"uuv-hil sim: error: {diverged}; reduce --dt or check the vehicle", file=sys.stderr)
+        return 1
     eta = sim.plant.state().eta
     print(
         f"uuv-hil sim: stopped at t = {sim.time_s:.3f} s, position "
-        f"({eta[0]:+.3f}, {eta[1]:+.3f}, {eta[2]:+.3f}) m, {sim.comm_frames} frames in, "
-        f"{sim.comm_errors} bad"
+        f"({eta[0]:+.3f}, {eta[1]:+.3f}, {eta[2]:+.3f}) m, {comm_counts(sim)}"
     )
     return 0
+
+
+def comm_counts(sim: ArduSubVehicle) -> str:
+    """Frames in and dropped as bad, as SYS_STATUS errors_comm / drop_rate_comm count them."""
+    total = sim.comm_frames + sim.comm_errors
+    rate = 100 * sim.comm_errors / total if total else 0.0
+    return f"{sim.comm_frames} frames in, {sim.comm_errors} bad ({rate:.2f} % dropped)"
