@@ -5,7 +5,9 @@ are bounded and no assertion depends on how long something took."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -19,6 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.signing import accept_unsigned, key_from_passphrase
 from tests.conftest import ROOT, VEHICLES, run_cli
+from tests.test_ardusub_sim_cli import MAVPROXY, Output, start_sim, wait_for
 from tests.test_ardusub_support import free_udp_port
 from uuv_hil import cli
 from uuv_hil.commands import sim
@@ -48,7 +51,7 @@ def test_sim_refuses_a_key_file_others_can_read(tmp_path):
     assert str(key) in lines[0] and f"chmod 600 {key}" in lines[0]
 
 
-def wait_for(conn, predicate, poke, timeout_s: float = 20.0):
+def wait_poking(conn, predicate, poke, timeout_s: float = 20.0):
     """The first message satisfying predicate, calling poke() about every 0.5 s."""
     deadline = time.monotonic() + timeout_s
     next_poke = 0.0
@@ -60,6 +63,14 @@ def wait_for(conn, predicate, poke, timeout_s: float = 20.0):
         if msg is not None and predicate(msg):
             return msg
     raise AssertionError("condition not met within the bound")
+
+
+def is_armed(msg: mavlink.MAVLink_message) -> bool:
+    return msg.get_type() == "HEARTBEAT" and bool(msg.base_mode & 128)
+
+
+def mavproxy_script() -> str:
+    return str(MAVPROXY if MAVPROXY.exists() else shutil.which("mavproxy.py"))
 
 
 def arm_command(arm: bool) -> mavlink.MAVLink_command_long_message:
@@ -86,16 +97,16 @@ def test_signed_session_refuses_an_unsigned_client_and_keeps_the_key_out_of_the_
             gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
             gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
 
-        wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
+        wait_poking(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
         arm_gcs = lambda: (beat(), gcs.mav.send(arm_command(True)))  # noqa: E731
-        wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128, arm_gcs)
+        wait_poking(gcs, is_armed, arm_gcs)
         # The intruder's disarm never lands; its frames are counted (NAMED_VALUE_FLOAT).
         disarm = lambda: (beat(), intruder.mav.send(arm_command(False)))  # noqa: E731
-        refused = wait_for(
+        refused = wait_poking(
             gcs, lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "REFUSED", disarm
         )
         assert refused.value >= 1
-        heartbeat = wait_for(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
+        heartbeat = wait_poking(gcs, lambda m: m.get_type() == "HEARTBEAT", beat)
         assert heartbeat.base_mode & 128  # still armed
         _, stderr = proc.communicate(timeout=40)
     finally:
@@ -193,3 +204,52 @@ def test_lockstep_run_refuses_a_controller_with_another_key(tmp_path):
     assert code == 1
     assert "no controller connected within 8 s" in err
     assert "frames refused (HEARTBEAT from 255/191: bad signature or replayed)" in err
+
+
+@pytest.mark.timeout(150)
+def test_mavproxy_signing_key_commands_a_signed_simulator(tmp_path):
+    """MAVProxy's own `signing key PASSPHRASE` with the passphrase of the simulator's file."""
+    key = key_file(tmp_path)
+    gcs_port, companion_port = free_udp_port(), free_udp_port()
+    simulator = start_sim("bluerov2", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
+                          "--mavlink", f"udpin:127.0.0.1:{companion_port}",
+                          "--duration", "120", "--no-log", "--signing-key", str(key))  # fmt: skip
+    proxy = subprocess.Popen(
+        [sys.executable, mavproxy_script(), f"--master=udpin:127.0.0.1:{gcs_port}"],
+        cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    proxy_output = Output(proxy.stdout)
+    observer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{companion_port}", source_system=254)
+
+    def say(command: str) -> None:
+        proxy.stdin.write(command + "\n")
+        proxy.stdin.flush()
+
+    try:
+        proxy_output.wait_for("online system 1", timeout_s=60)
+        say("arm throttle")  # unsigned: refused
+        refused = wait_for(
+            observer,
+            lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "REFUSED",
+            poke=True,
+        )
+        assert refused.value >= 1
+        say(f"signing key {PASSPHRASE}")
+        proxy_output.wait_for("Setup signing key")
+        for _ in range(10):  # PreArm refuses during the first second of simulated time
+            say("arm throttle")
+            with contextlib.suppress(AssertionError):
+                wait_for(observer, is_armed, timeout_s=3.0, poke=True)
+                break
+        else:
+            raise AssertionError(f"MAVProxy could not arm: {proxy_output.lines[-10:]}")
+    finally:
+        observer.close()
+        for process in (proxy, simulator):
+            process.terminate()
+        for process in (proxy, simulator):
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
