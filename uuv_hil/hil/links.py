@@ -21,6 +21,8 @@ MAX_DATAGRAM = 65535
 
 
 class Link(Protocol):
+    lossless: bool  # True: every frame sent is answered at once or never (in-process)
+
     def send(self, frame: bytes) -> None: ...
     def receive(self, timeout_s: float) -> bytes | None: ...
     def close(self) -> None: ...
@@ -35,6 +37,8 @@ def frame_parser() -> mavlink.MAVLink:
 
 class InProcessLink:
     """An in-memory pipe to a `LockstepController`: frames go in, its encoded replies come out."""
+
+    lossless = True
 
     def __init__(self, controller: LockstepController) -> None:
         self.controller = controller
@@ -68,6 +72,8 @@ def _udp_address(connection: str) -> tuple[str, int]:
 
 class UdpLink:
     """Listens on udpin:HOST:PORT and answers whoever sent the last datagram."""
+
+    lossless = False
 
     def __init__(self, connection: str = DEFAULT_EXTERNAL_CONNECTION) -> None:
         address = _udp_address(connection)
