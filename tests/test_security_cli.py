@@ -204,6 +204,11 @@ def test_lockstep_run_refuses_a_controller_with_another_key(tmp_path):
     assert code == 1
     assert "no controller connected within 8 s" in err
     assert "frames refused (HEARTBEAT from 255/191: bad signature or replayed)" in err
+    with open_log(tmp_path / "run.mcap") as reader:
+        events = [
+            m.message for _, c, _, m in reader.iter_decoded_messages() if c.topic == "/events"
+        ]
+    assert any(e.startswith("refused ") and "bad signature" in e for e in events), events
 
 
 @pytest.mark.timeout(150)
