@@ -21,12 +21,15 @@ def thesis_vehicle() -> Vehicle:
     return load_vehicle(VEHICLES / "thesis_uuv.toml")
 
 
-def run_cli(*args: str, cwd: Path = ROOT, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """Run `uuv-hil ARGS` in a subprocess, as a user would."""
+def run_cli(
+    *args: str, cwd: Path = ROOT, timeout: float = 60.0, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run `uuv-hil ARGS` in a subprocess, as a user would (env: the whole environment)."""
     return subprocess.run(
         [sys.executable, "-m", "uuv_hil", *args],
         cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,
+        env=env,
     )

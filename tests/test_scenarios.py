@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -84,3 +85,21 @@ def test_failing_criterion_exits_1(tmp_path: Path) -> None:
     result = run_cli("run", str(path), "--no-log")
     assert result.returncode == 1
     assert "[FAIL] impossible" in result.stdout
+
+
+def test_run_writes_the_rerun_recording_and_says_how_to_open_both(tmp_path: Path) -> None:
+    log = tmp_path / "demo.mcap"
+    scenario = str(THESIS_SCENARIOS / "pd_thrusters_case2.toml")
+    result = run_cli("run", scenario, "--log", str(log), "--rrd", timeout=120)
+    assert result.returncode == 0, result.stderr
+    rrd = log.with_suffix(".rrd")
+    assert rrd.stat().st_size > 0
+    assert f"rerun {rrd}" in result.stdout and f"{log}" in result.stdout
+
+
+def test_live_view_without_a_display_is_refused_at_once(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    scenario = str(THESIS_SCENARIOS / "pd_wrench_case1.toml")
+    result = run_cli("run", scenario, "--no-log", "--rerun", env=env)
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "display" in result.stderr

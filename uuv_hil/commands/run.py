@@ -13,8 +13,10 @@ from firmware_stub.vehicle_math import DOF_NAMES
 from uuv_hil.hil import cli as hil_cli
 from uuv_hil.hil.lockstep import LockstepError
 from uuv_hil.model.plant import DivergenceError
-from uuv_hil.recording.recorder import default_log_path, raise_on_sigterm
+from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.recording.run_log import open_scenario_log
+from uuv_hil.recording.tee import RunSink, Tee
+from uuv_hil.replay import LiveViewer, replay
 from uuv_hil.scenario.config import Scenario, load_scenario
 from uuv_hil.scenario.runner import run_scenario
 
@@ -49,6 +51,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default logs/<UTC timestamp>_<scenario>.mcap",
     )
     log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    p.add_argument(
+        "--rrd",
+        action="store_true",
+        help="also convert each log to a Rerun recording next to it (LOG.rrd)",
+    )
+    p.add_argument(
+        "--rerun",
+        nargs="?",
+        const="spawn",
+        metavar="ADDR",
+        help="stream the run live to Rerun: spawn a viewer, or connect to one at ADDR "
+        "(e.g. 127.0.0.1:9876)",
+    )
     hil_cli.add_arguments(p)
     p.set_defaults(func=main)
 
@@ -99,23 +114,53 @@ def log_path(args: argparse.Namespace, scenario: Scenario, several: bool) -> Pat
     return args.log
 
 
-def run_logged(scenario: Scenario, path: Path | None, hil: hil_cli.HilRun) -> dict[str, Any]:
-    """Run one scenario with its MCAP log, finalised however the run ends."""
-    recorder = open_scenario_log(scenario, path)
+def open_sinks(args: argparse.Namespace, scenario: Scenario, several: bool) -> Tee | None:
+    """The run's MCAP log and live viewer, as asked for; None when neither."""
+    sinks: list[RunSink] = []
+    if not args.no_log:
+        sinks.append(open_scenario_log(scenario, log_path(args, scenario, several)))
+    if args.rerun:
+        connect = None if args.rerun == "spawn" else args.rerun
+        sinks.append(LiveViewer(scenario.vehicle, name=scenario.name, connect=connect))
+    return Tee(sinks) if sinks else None
+
+
+def run_recorded(
+    args: argparse.Namespace, scenario: Scenario, several: bool, hil: hil_cli.HilRun
+) -> dict[str, Any]:
+    """Run one scenario into its sinks, which are closed (logs finalised) however it ends."""
+    sinks = open_sinks(args, scenario, several)
+    if sinks is None:
+        return run_scenario(scenario, **hil.run_kwargs())
     summary: dict[str, Any] | None = None
     try:
         with raise_on_sigterm():
-            summary = run_scenario(scenario, recorder, **hil.run_kwargs())
-            summary["log"] = str(recorder.path)
+            summary = run_scenario(scenario, sinks, **hil.run_kwargs())
+            summary["log"] = next(
+                (str(s.path) for s in sinks.sinks if isinstance(s, Recorder)), None
+            )
     except (DivergenceError, LockstepError) as exc:
-        recorder.event(exc.time_s, "error", str(exc))
+        sinks.event(exc.time_s, "error", str(exc))
         raise
     finally:
-        recorder.close(summary)
+        sinks.close(summary)
     return summary
 
 
+def print_log_commands(summary: dict[str, Any], rrd: bool) -> None:
+    """Where the log is, and the one command that opens each file."""
+    log = Path(summary["log"])
+    print(f"  log: {log}  (open in Foxglove, or: rerun {log})", flush=True)
+    if rrd:
+        replay(log, rrd=log.with_suffix(".rrd"))
+        print(
+            f"  rerun recording: {log.with_suffix('.rrd')}  (open: rerun {log.with_suffix('.rrd')})"
+        )
+
+
 def main(args: argparse.Namespace) -> int:
+    if args.rrd and args.no_log:
+        raise ConfigError("--rrd", "", "needs the MCAP log: drop --no-log")
     scenarios = [load_scenario(path) for path in scenario_files(args.scenarios)]
     hil = hil_cli.HilRun(args)
     try:
@@ -130,10 +175,7 @@ def run_all(args: argparse.Namespace, scenarios: list[Scenario], hil: hil_cli.Hi
     summaries = []
     for scenario in scenarios:
         try:
-            if args.no_log:
-                summary = run_scenario(scenario, **hil.run_kwargs())
-            else:
-                summary = run_logged(scenario, log_path(args, scenario, len(scenarios) > 1), hil)
+            summary = run_recorded(args, scenario, len(scenarios) > 1, hil)
         except DivergenceError as exc:
             print(f"{scenario.path}: {exc}; reduce dt_s or check the vehicle", file=sys.stderr)
             hil.report_error(scenario, exc)
@@ -145,7 +187,7 @@ def run_all(args: argparse.Namespace, scenarios: list[Scenario], hil: hil_cli.Hi
         print(describe(summary), flush=True)
         hil.report(scenario, summary, describe(summary))
         if summary["log"]:
-            print(f"  log: {summary['log']}", flush=True)
+            print_log_commands(summary, args.rrd)
         summaries.append(summary)
     if args.summary:
         document = summaries[0] if len(summaries) == 1 else summaries
