@@ -164,7 +164,7 @@ SCENARIO_CASES = [
     ("typo in controller", lambda t: t.replace("k2 = 6.0", "k2 = 6.0\nkd = 1.0"), "controller.kd"),
     (
         "wrong transport",
-        lambda t: t.replace('transport = "direct"', 'transport = "carrier-pigeon"'),
+        lambda t: 'transport = "carrier-pigeon"\n' + t,
         "transport",
     ),
 ]
