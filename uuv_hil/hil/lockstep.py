@@ -29,12 +29,14 @@ from uuv_hil.hil.links import Link, frame_parser
 from uuv_hil.model.kinematics import rotation_from_quaternion
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.signing import RefusalReporter
+from uuv_hil.transport.faults import FaultyLink, LinkFaults
 
 Message = mavlink.MAVLink_message
 SYSID, COMPID = 1, 1
 HOME_LAT_LON_DEG = (36.9914, 35.3308)  # Adana, where the thesis vehicle was built
 DEFAULT_TIMEOUT_S = 5.0
 DEFAULT_CONNECT_TIMEOUT_S = 30.0
+DEFAULT_RETRANSMIT_S = 0.05  # wall time without an answer before a tick is sent again
 HEARTBEAT_PERIOD_S = 1.0
 MODE_MANUAL = 19
 _BASE_MODE_DISARMED = 81  # custom mode + stabilize + manual input, as ArduSub
@@ -62,6 +64,8 @@ class LockstepOptions:
     timeout_s: float = DEFAULT_TIMEOUT_S
     connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S
     signing_key: SigningKey | None = None
+    faults: LinkFaults | None = None  # injected on the ticks' frames once connected
+    retransmit_s: float = DEFAULT_RETRANSMIT_S
 
 
 def _int16(value: float) -> int:
@@ -131,6 +135,11 @@ class LockstepSession:
         self.custom_mode = MODE_MANUAL
         self.stale_answers = 0
         self._last_stale_usec = 0
+        self.retransmissions = 0
+        self.ticks_retransmitted = 0
+        # The in-process pipe under faults answers None at once: bound its resends as the
+        # timeout bounds them on a real link.
+        self._max_retransmissions = math.ceil(options.timeout_s / options.retransmit_s)
         self.time_s = 0.0
         self._encoder = mavlink.MAVLink(None, SYSID, COMPID)
         self._parser = frame_parser()
@@ -169,6 +178,8 @@ class LockstepSession:
             data = self.link.receive(min(deadline, next_heartbeat) - now)
             if data is not None:
                 self._handle_all(data, tick=None)
+        if self.options.faults is not None and self.options.faults.active:
+            self.link = FaultyLink(self.link, self.options.faults, self.clock)
 
     def exchange(self, tick: int, state: VehicleState, time_usec: int) -> Demand:
         """Send tick `tick`'s state and return the controller's answer for it."""
@@ -178,16 +189,26 @@ class LockstepSession:
             messages.insert(0, self._heartbeat())
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
         frames = [msg.pack(self._encoder) for msg in messages]
-        for frame in frames:
-            self.link.send(frame)
+        tick_datagram = b"".join(frames)  # one datagram: a tick arrives whole or not at all
+        self.link.send(tick_datagram)
         for frame in frames:  # logged while the controller works out its answer
             self._log("from_vehicle", frame)
         deadline = self.clock() + self.options.timeout_s
+        sent = 1
         while True:
             remaining = deadline - self.clock()
-            data = self.link.receive(remaining) if remaining > 0 else None
+            wait = min(remaining, self.options.retransmit_s)
+            data = self.link.receive(wait) if remaining > 0 else None
             if data is None:
-                raise LockstepError(self._missing(tick, time_usec), self.time_s)
+                if self.link.lossless or remaining <= 0 or sent > self._max_retransmissions:
+                    raise LockstepError(self._missing(tick, time_usec, sent), self.time_s)
+                self.link.send(tick_datagram)  # lost on the way, or its answer was
+                for frame in frames:
+                    self._log("from_vehicle", frame)
+                self.retransmissions += 1
+                self.ticks_retransmitted += sent == 1
+                sent += 1
+                continue
             for msg in self._handle_all(data, tick):
                 if msg.time_usec == time_usec:
                     return decode_demand(msg, self.vehicle)
@@ -201,11 +222,13 @@ class LockstepSession:
 
     # ------------------------------------------------------------------ messages
 
-    def _missing(self, tick: int, time_usec: int) -> str:
+    def _missing(self, tick: int, time_usec: int, sent: int) -> str:
         text = (
             f"lockstep: no HIL_ACTUATOR_CONTROLS for tick {tick} (t = {time_usec * 1e-6:.6f} s, "
             f"time_usec {time_usec}) within {self.options.timeout_s:g} s"
         )
+        if sent > 1:
+            text += f" (the tick sent {sent} times)"
         if self.stale_answers:
             text += (
                 f"; {self.stale_answers} answers echoed other ticks "

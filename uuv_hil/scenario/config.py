@@ -17,6 +17,7 @@ from firmware_stub.vehicle import Vehicle, load_vehicle
 from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES
 from uuv_hil.model.current import CurrentModel
 from uuv_hil.model.dynamics import FIDELITIES
+from uuv_hil.transport.faults import FAULT_PROBABILITIES, MAX_DELAY_S, LinkFaults
 
 TRANSPORTS = ("mavlink-lockstep", "direct")  # the first is the default
 CONTROLLER_KINDS = ("open_loop", "pd")
@@ -66,6 +67,7 @@ class Scenario:
     current: CurrentModel
     controller: ControllerConfig
     checks: tuple[Check, ...]
+    faults: LinkFaults | None = None  # `[faults]`: on the lockstep ticks' frames
 
     @property
     def control_period_s(self) -> float:
@@ -156,6 +158,7 @@ def _read_scenario(top: TableReader, path: Path) -> Scenario:
         current=_read_current(top),
         controller=_read_controller(top.table("controller"), vehicle),
         checks=tuple(_read_check(c, vehicle) for c in top.tables("checks", [])),
+        faults=_read_faults(top),
     )
     top.done()
     return scenario
@@ -173,6 +176,21 @@ def _read_current(top: TableReader) -> CurrentModel:
     )
     c.done()
     return model
+
+
+def _read_faults(top: TableReader) -> LinkFaults | None:
+    """`[faults]`: seeded loss, duplication, reordering, delay, corruption (docs/faults.md)."""
+    if not top.has("faults"):
+        return None
+    f = top.table("faults")
+    probability = {"non_negative": True, "maximum": 1.0, "hint": " (a probability, 0..1)"}
+    faults = LinkFaults(
+        **{key: f.number(key, 0.0, **probability) for key in FAULT_PROBABILITIES},
+        delay_s=f.number("delay_s", 0.0, non_negative=True, maximum=MAX_DELAY_S),
+        seed=f.integer("seed", 0, minimum=0),
+    )
+    f.done()
+    return faults
 
 
 def _read_controller(c: TableReader, vehicle: Vehicle) -> ControllerConfig:

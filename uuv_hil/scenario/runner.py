@@ -119,6 +119,7 @@ def build_commander(
     if scenario.transport == "direct":
         return nullcontext(DirectCommander(build_law(scenario)))
     link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
+    options = replace(options, faults=scenario.faults)
     return LockstepCommander(scenario, LockstepSession(link, scenario.vehicle, options, recorder))
 
 

@@ -54,13 +54,13 @@ class LinkFaults:
         return ",".join([p for p in parts if not p.endswith("=0")] + [f"seed={self.seed}"])
 
 
-PROBABILITIES = ("loss", "duplicate", "reorder", "corrupt")
+FAULT_PROBABILITIES = ("loss", "duplicate", "reorder", "corrupt")
 FAULT_KEYS = tuple(f.name for f in fields(LinkFaults))
 
 
 def check_faults(faults: LinkFaults, where: str) -> LinkFaults:
     """Refuse a probability outside 0..1, a negative or huge delay, a negative seed."""
-    for key in PROBABILITIES:
+    for key in FAULT_PROBABILITIES:
         value = getattr(faults, key)
         if not 0.0 <= value <= 1.0:
             raise ConfigError(where, key, f"is a probability per datagram: 0..1, got {value}")
