@@ -23,6 +23,7 @@ from uuv_hil.loop_stats import LoopStats
 from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.signing import RefusalReporter
+from uuv_hil.transport.faults import FaultyFrameLink, parse_faults
 from uuv_hil.transport.frames import FrameHook
 from uuv_hil.transport.router import Router
 from uuv_hil.transport.udp import DEFAULT_ENDPOINTS, UdpLink
@@ -67,6 +68,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="MAVLink 2 signing with the passphrase in FILE (chmod 600; docs/security.md): "
         "telemetry is signed, unsigned or wrongly signed frames are refused and counted",
+    )
+    p.add_argument(
+        "--faults",
+        metavar="KEY=V,...",
+        help="inject link faults on every endpoint, both ways: loss, duplicate, reorder, "
+        "corrupt (probabilities per datagram), delay (s), seed; e.g. loss=0.05,delay=0.02",
     )
     p.add_argument("--duration", metavar="S", help="stop after S simulated seconds")
     p.add_argument("--seed", default="0", metavar="N", help="sensor-noise seed (default 0)")
@@ -210,6 +217,7 @@ def main(args: argparse.Namespace) -> int:
     dt = _number("--dt", args.dt, float, 1e-5, MAX_DT_S)
     home = parse_home(args.home)
     key = load_key(args.signing_key) if args.signing_key else None
+    faults = parse_faults(args.faults) if args.faults else None
     vehicle = load_vehicle(args.vehicle)
     sim = ArduSubVehicle(
         vehicle, seed=seed, home=home, dt_s=dt, has_position=args.position_estimate
@@ -221,7 +229,8 @@ def main(args: argparse.Namespace) -> int:
     diverged: DivergenceError | None = None
     try:
         for i, connection in enumerate(connections):
-            links.append(UdpLink(i, connection))
+            link = UdpLink(i, connection)
+            links.append(FaultyFrameLink(link, faults) if faults else link)
             if key:
                 links[-1].sign_frames(key)
         recorder = open_sim_log(args, vehicle, seed)
