@@ -88,20 +88,14 @@ def variant_scenario(path: Path, variant: Variant, transport: str | None) -> Sce
     return replace(scenario, transport=transport or DEFAULT_TRANSPORT)
 
 
-def final_position_error(scenario: Scenario, final_eta: Sequence[float]) -> float | None:
-    """Distance (m) from the final position to the controller's reference; None without one."""
+def final_errors(scenario: Scenario, final_eta: Sequence[float]) -> tuple[float, float] | None:
+    """Distance (m) from the final position to the controller's reference, and the yaw
+    error (rad, wrapped); None for a controller without a reference (open loop)."""
     reference = scenario.controller.reference_eta
     if reference is None:
         return None
-    return float(np.linalg.norm(np.asarray(final_eta[:3]) - reference[:3]))
-
-
-def final_yaw_error(scenario: Scenario, final_eta: Sequence[float]) -> float | None:
-    """|yaw - reference yaw| (rad, wrapped) at the end; None without a reference."""
-    reference = scenario.controller.reference_eta
-    if reference is None:
-        return None
-    return float(abs(wrap_angle(final_eta[5] - reference[5])))
+    position = float(np.linalg.norm(np.asarray(final_eta[:3]) - reference[:3]))
+    return position, float(abs(wrap_angle(final_eta[5] - reference[5])))
 
 
 def run_variant(path: str, index: int, variant: Variant, transport: str | None) -> Row:
@@ -109,24 +103,23 @@ def run_variant(path: str, index: int, variant: Variant, transport: str | None) 
     is a failed row with its error, so one bad variant does not stop the sweep."""
     scenario = variant_scenario(Path(path), variant, transport)
     start = time.perf_counter()
-    row: Row = {"index": index, "parameters": variant}
+    row: Row = {
+        "index": index,
+        "parameters": variant,
+        "final_error_m": None,
+        "final_yaw_error_rad": None,
+    }
     try:
         summary = run_scenario(scenario)
     except (DivergenceError, LockstepError) as exc:
-        return {
-            **row,
-            "passed": False,
-            "final_error_m": None,
-            "final_yaw_error_rad": None,
-            "error": str(exc),
-            "wall_s": time.perf_counter() - start,
-        }
+        return {**row, "passed": False, "error": str(exc), "wall_s": time.perf_counter() - start}
     eta = summary["final"]["eta"]
+    errors = final_errors(scenario, eta)
+    if errors is not None:
+        row["final_error_m"], row["final_yaw_error_rad"] = errors
     return {
         **row,
         "passed": summary["passed"],
-        "final_error_m": final_position_error(scenario, eta),
-        "final_yaw_error_rad": final_yaw_error(scenario, eta),
         "failed_checks": [c["name"] for c in summary["checks"] if not c["ok"]],
         "final_eta": eta,
         "wall_s": time.perf_counter() - start,
