@@ -216,9 +216,19 @@ class LockstepSession:
                 self._last_stale_usec = msg.time_usec
 
     def finish(self) -> None:
-        """Tell the controller the run is over: the vehicle disarms."""
+        """Tell the controller the run is over: the vehicle disarms. Log what lossy
+        links cost: ticks sent again, answers ignored."""
         self.armed = False
         self._send(self._heartbeat())
+        if self.log is not None and (self.retransmissions or self.stale_answers):
+            self.log.event(self.time_s, "warning", self.link_report())
+
+    def link_report(self) -> str:
+        return (
+            f"lockstep: {self.ticks_retransmitted} ticks sent again "
+            f"({self.retransmissions} retransmissions), {self.stale_answers} answers for "
+            "other ticks ignored"
+        )
 
     # ------------------------------------------------------------------ messages
 
