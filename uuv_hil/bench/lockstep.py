@@ -61,7 +61,7 @@ def _state_publish_span(log: Path) -> tuple[int, float]:
     """Ticks from the second to the last /vehicle/state record, and the wall time between.
 
     The first tick is left out: its plant step loads the compiled kernel (about 0.7 s), a
-    once-per-process cost that `physics_first_call_s` reports.
+    once-per-process cost, not a per-tick one.
     """
     with log.open("rb") as stream:
         times = [
