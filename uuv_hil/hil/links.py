@@ -42,12 +42,13 @@ class InProcessLink:
 
     def __init__(self, controller: LockstepController) -> None:
         self.controller = controller
-        self._parser = frame_parser()
         self._encoder = mavlink.MAVLink(None, CONTROLLER_SYSID, CONTROLLER_COMPID)
         self._outbox: list[bytes] = []
 
     def send(self, frame: bytes) -> None:
-        for msg in self._parser.parse_buffer(frame) or []:
+        """Parse the datagram on its own (a corrupted one must not swallow the next) and
+        queue the controller's replies."""
+        for msg in frame_parser().parse_buffer(frame) or []:
             self._outbox += [reply.pack(self._encoder) for reply in self.controller.receive(msg)]
 
     def receive(self, timeout_s: float) -> bytes | None:

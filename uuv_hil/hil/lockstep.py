@@ -142,11 +142,9 @@ class LockstepSession:
         self._max_retransmissions = math.ceil(options.timeout_s / options.retransmit_s)
         self.time_s = 0.0
         self._encoder = mavlink.MAVLink(None, SYSID, COMPID)
-        self._parser = frame_parser()
-        if options.signing_key is not None:
-            signing = new_signing(options.signing_key)
-            sign(self._encoder, signing)
-            sign(self._parser, signing)
+        self._signing = None if options.signing_key is None else new_signing(options.signing_key)
+        if self._signing is not None:
+            sign(self._encoder, self._signing)
         self.refused_frames = 0
         self._last_refusal = ""
         self._refusals = RefusalReporter(log, "uuv-hil run")
@@ -258,7 +256,10 @@ class LockstepSession:
         """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them."""
         self._log("to_vehicle", data)
         answers = []
-        for msg in self._parser.parse_buffer(data) or []:
+        # Each datagram on its own parser: a corrupted length byte drops its own datagram,
+        # never swallows the next.
+        parser = frame_parser() if self._signing is None else sign(frame_parser(), self._signing)
+        for msg in parser.parse_buffer(data) or []:
             kind = msg.get_type()
             if kind == "HIL_ACTUATOR_CONTROLS":
                 answers.append(msg)
