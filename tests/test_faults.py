@@ -5,6 +5,7 @@ ignored) or, at 100 % loss, stop with an error naming the tick."""
 from __future__ import annotations
 
 import dataclasses
+import socket
 import time
 
 import numpy as np
@@ -12,10 +13,12 @@ import pytest
 
 from firmware_stub.config import ConfigError
 from tests.conftest import THESIS_SCENARIOS
+from tests.test_ardusub_support import free_udp_port
+from uuv_hil.hil.links import UdpLink
 from uuv_hil.hil.lockstep import LockstepError, LockstepOptions
 from uuv_hil.scenario.config import load_scenario
 from uuv_hil.scenario.runner import run_scenario
-from uuv_hil.transport.faults import FaultyChannel, LinkFaults, parse_faults
+from uuv_hil.transport.faults import FaultyChannel, FaultyLink, LinkFaults, parse_faults
 
 N = 20_000
 SCENARIO = THESIS_SCENARIOS / "pd_thrusters_case1.toml"
@@ -156,3 +159,26 @@ def test_faults_table_is_validated():
     scenario = load_scenario(SCENARIO, {"faults": {"loss": 0.1, "delay_s": 0.001, "seed": 7}})
     assert scenario.faults == LinkFaults(loss=0.1, delay_s=0.001, seed=7)
     assert dataclasses.replace(scenario, faults=None).faults is None
+
+
+@pytest.mark.timeout(30)
+def test_faulty_link_over_udp_delays_both_ways():
+    port = free_udp_port()
+    link = FaultyLink(UdpLink(f"udpin:127.0.0.1:{port}"), LinkFaults(delay_s=0.05))
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        peer.sendto(b"answer", ("127.0.0.1", port))
+        start = time.monotonic()
+        assert link.receive(0.01) is None  # not due yet
+        assert link.receive(2.0) == b"answer"
+        assert time.monotonic() - start >= 0.05
+        link.send(b"tick")
+        peer.settimeout(0.02)
+        with pytest.raises(TimeoutError):
+            peer.recvfrom(100)
+        assert link.receive(0.1) is None  # delivers the tick meanwhile
+        peer.settimeout(2.0)
+        assert peer.recvfrom(100)[0] == b"tick"
+    finally:
+        peer.close()
+        link.close()

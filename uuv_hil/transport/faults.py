@@ -176,7 +176,7 @@ class FaultyLink:
             now = self.clock()
             if now >= deadline or (self.link.lossless and not due):
                 return None
-            wait = min(deadline, *due) - now
+            wait = min([deadline, *due]) - now
             if self.link.lossless:
                 time.sleep(wait)
             elif (data := self.link.receive(wait)) is not None:
