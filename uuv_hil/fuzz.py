@@ -69,6 +69,7 @@ CONTROLLER_MESSAGES = (
     "STATUSTEXT",
     "COMMAND_ACK",
 )
+GCS_IDENTITY = frozenset({"SYSID_MYGCS", "SYSID_ENFORCE"})
 FieldHints = Mapping[str, Sequence[object]]
 
 
@@ -204,7 +205,13 @@ class FrameFuzzer:
 
 
 def vehicle_fuzzer(seed: int, vehicle: ArduSubVehicle) -> FrameFuzzer:
-    """Frames of every message the ArduSub endpoint handles, aimed past its routing checks."""
+    """Frames of every message the ArduSub endpoint handles, aimed past its routing checks.
+
+    The fuzzer speaks as the ground station (sysid 255), so that pilot input reaches its
+    handlers; it is not pointed at the parameters that say who the ground station is, or
+    its own PARAM_SETs would lock the valid client of `valid_client_exchange` out (by
+    design: ArduSub obeys only SYSID_MYGCS).
+    """
     return FrameFuzzer(
         seed,
         ArduSubVehicle.HANDLED_MESSAGES,
@@ -213,7 +220,9 @@ def vehicle_fuzzer(seed: int, vehicle: ArduSubVehicle) -> FrameFuzzer:
             "target_component": (0, COMPID),
             "target": (SYSID,),
             "command": tuple(ArduSubVehicle.HANDLED_COMMANDS),
-            "param_id": tuple(name.encode() for name in vehicle.params.names),
+            "param_id": tuple(
+                name.encode() for name in vehicle.params.names if name not in GCS_IDENTITY
+            ),
         },
     )
 
