@@ -15,8 +15,10 @@ from pymavlink import mavutil
 
 from tests.conftest import ROOT, VEHICLES
 
-SIM_S = 14.0  # the vehicle sinks until armed (~1 s), is back at the setpoint by ~10 s
-HOLD_FROM_S = 10.5
+SIM_S = 18.0
+# The vehicle sinks until armed (1 s after boot at best, later on a loaded machine), and
+# with the thrusters saturated is back at the setpoint about 9 s after arming.
+HOLD_AFTER_ARMING_S = 10.0
 TOLERANCE_M = 0.05
 STOP_LINE = re.compile(r"stopped at t = [\d.]+ s, position \(([-+\d.]+), ([-+\d.]+), ([-+\d.]+)\)")
 
@@ -73,6 +75,7 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(
     # a GCS (sysid 255): the simulator enforces SYSID_MYGCS for PARAM_SET
     watch = mavutil.mavlink_connection(f"udpout:127.0.0.1:{watch_port}", source_system=255)
     depths: list[tuple[float, float]] = []
+    armed_at_s: float | None = None
     try:
         if output == "rc-passthrough":
             passthrough_servos(watch, 4)
@@ -89,9 +92,15 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(
             if time.monotonic() >= next_heartbeat:
                 watch.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 8, 0, 0, 0)
                 next_heartbeat = time.monotonic() + 1.0
-            msg = watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
-            if msg is not None:
+            msg = watch.recv_match(
+                type=["GLOBAL_POSITION_INT", "HEARTBEAT"], blocking=True, timeout=0.5
+            )
+            if msg is None:
+                continue
+            if msg.get_type() == "GLOBAL_POSITION_INT":
                 depths.append((msg.time_boot_ms / 1000, -msg.relative_alt / 1000))
+            elif msg.base_mode & 128 and armed_at_s is None and depths:
+                armed_at_s = depths[-1][0]
         sim_out, sim_err = sim.communicate(timeout=30)
         controller.send_signal(signal.SIGTERM)
         out, err = controller.communicate(timeout=30)
@@ -103,10 +112,11 @@ def test_firmware_stub_holds_the_thesis_vehicle_in_real_time(
         watch.close()
     assert sim.returncode == 0, sim_err
     assert f"armed thesis_uuv, flying {output} at 50 Hz" in out, err
-    held = [depth for t, depth in depths if t >= HOLD_FROM_S]
+    assert armed_at_s is not None, "the simulator never reported itself armed"
+    held = [depth for t, depth in depths if t >= armed_at_s + HOLD_AFTER_ARMING_S]
     assert len(held) >= 5, f"{len(depths)} depths, the last at {depths[-1][0]:.1f} s"
     depth_error = max(abs(depth - expected[2]) for depth in held)
-    assert depth_error < TOLERANCE_M, f"depth error up to {depth_error:.3f} m while holding"
+    assert depth_error < TOLERANCE_M, f"depth error up to {depth_error:.3f} m; {out}{err}{sim_err}"
     stop = STOP_LINE.search(sim_out)
     assert stop is not None, sim_out
     final = np.array([float(v) for v in stop.groups()])
