@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 from mcap.reader import make_reader
@@ -36,7 +37,8 @@ from uuv_hil.recording.schemas import TOPIC_STATE
 ROOT = Path(__file__).resolve().parents[2]
 CONTROL_RATE_HZ = 50.0
 CONTROLS = [0.1, -0.1, 0.2, 0.2] + [0.0] * 12
-FLOOR_PORT_TIMEOUT_S = 10.0
+FLOOR_START_S = 30.0  # to spawn the floor's controller process
+FLOOR_LIFETIME_S = 900.0  # it stops by itself after this, whatever happens
 
 # Hold 0.5 m depth with the PD, full model, realistic thrusters, as a HIL CI job would.
 SCENARIO = """
@@ -129,33 +131,45 @@ def free_udp_port() -> int:
 
 
 def _floor_controller(port: int) -> None:
-    """The floor's controller process: answer every HIL_STATE_QUATERNION until told to stop."""
+    """The floor's controller process: answer every HIL_STATE_QUATERNION until told to stop
+    (a HEARTBEAT with custom_mode 0), or FLOOR_LIFETIME_S have passed."""
     link = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
     link.mav.heartbeat_send(
         mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
     )
-    while True:
+    deadline = time.monotonic() + FLOOR_LIFETIME_S
+    while time.monotonic() < deadline:
         msg = link.recv_match(
-            type=["HEARTBEAT", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION"],
-            blocking=True,
-            timeout=5.0,
+            type=["HEARTBEAT", "HIL_STATE_QUATERNION"], blocking=True, timeout=1.0
         )
-        if msg is None or (msg.get_type() == "HEARTBEAT" and msg.custom_mode == 0):
-            return  # the simulator side is done
+        if msg is None:
+            continue
+        if msg.get_type() == "HEARTBEAT" and msg.custom_mode == 0:
+            return
         if msg.get_type() == "HIL_STATE_QUATERNION":
             link.mav.hil_actuator_controls_send(msg.time_usec, CONTROLS, 128, 1)
 
 
-def floor_run(ticks: int) -> float:
-    """Ticks per second of the bare pymavlink ping-pong with a controller process."""
-    port = free_udp_port()
-    sim = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
-    controller = multiprocessing.get_context("spawn").Process(
-        target=_floor_controller, args=(port,)
-    )
-    controller.start()
-    try:
-        sim.recv_match(type="HEARTBEAT", blocking=True, timeout=FLOOR_PORT_TIMEOUT_S)
+class PymavlinkFloor(AbstractContextManager["PymavlinkFloor"]):
+    """Both ends of the bare pymavlink ping-pong: this process plays the simulator, a
+    spawned one the controller, kept between `run`s so each run times only the ticks."""
+
+    def __init__(self) -> None:
+        port = free_udp_port()
+        self.sim = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{port}", source_system=1, source_component=1
+        )
+        self.controller = multiprocessing.get_context("spawn").Process(
+            target=_floor_controller, args=(port,)
+        )
+        self.controller.start()
+        if self.sim.recv_match(type="HEARTBEAT", blocking=True, timeout=FLOOR_START_S) is None:
+            self.__exit__()
+            raise RuntimeError("pymavlink floor: the controller process did not start")
+
+    def run(self, ticks: int) -> float:
+        """Ticks per second over `ticks` exchanges of the lockstep tick's messages."""
+        sim = self.sim
         start = time.perf_counter()
         for tick in range(ticks):
             time_usec = round(tick * 1e6 / CONTROL_RATE_HZ)
@@ -163,52 +177,36 @@ def floor_run(ticks: int) -> float:
                 sim.mav.heartbeat_send(12, 3, 209, 19, 4)
             sim.mav.local_position_ned_send(time_usec // 1000, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
             sim.mav.hil_state_quaternion_send(
-                time_usec,
-                [1.0, 0.0, 0.0, 0.0],
-                0.0,
-                0.0,
-                0.0,
-                369914000,
-                353308000,
-                -500,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-                0,
-            )
+                time_usec, [1.0, 0.0, 0.0, 0.0], *(0.0, 0.0, 0.0), *(369914000, 353308000, -500),
+                *(0,) * 8,
+            )  # fmt: skip
             while True:
                 answer = sim.recv_match(type="HIL_ACTUATOR_CONTROLS", blocking=True, timeout=5.0)
                 if answer is None:
                     raise RuntimeError(f"pymavlink floor: no answer for tick {tick}")
                 if answer.time_usec == time_usec:
                     break
-        elapsed = time.perf_counter() - start
-        sim.mav.heartbeat_send(12, 3, 81, 0, 4)  # custom_mode 0: stop
-    finally:
-        controller.join(timeout=10)
-        if controller.is_alive():
-            controller.kill()
-        sim.close()
-    return ticks / elapsed
+        return ticks / (time.perf_counter() - start)
+
+    def __exit__(self, *exc: object) -> None:
+        self.sim.mav.heartbeat_send(12, 3, 81, 0, 4)  # custom_mode 0: stop
+        self.controller.join(timeout=10)
+        if self.controller.is_alive():
+            self.controller.kill()
+        self.sim.close()
 
 
 @measurement("lockstep")
 def lockstep(quick: bool) -> Figures:
     """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink."""
-    duration_s = 10.0 if quick else 120.0
+    duration_s = 8.0 if quick else 120.0
     floor_ticks = round(duration_s * CONTROL_RATE_HZ / 3)
-    floors = [floor_run(floor_ticks)]
-    with tempfile.TemporaryDirectory(prefix="uuv-hil-bench-") as workdir:
-        ticks, wall_s = lockstep_run(duration_s, Path(workdir), firmware_stub_command)
-        floors.append(floor_run(floor_ticks))
-        light_ticks, light_wall_s = lockstep_run(
-            duration_s, Path(workdir), light_controller_command
-        )
-        floors.append(floor_run(floor_ticks))
+    with PymavlinkFloor() as pymavlink, tempfile.TemporaryDirectory(prefix="uuv-hil-") as tmp:
+        floors = [pymavlink.run(floor_ticks)]
+        ticks, wall_s = lockstep_run(duration_s, Path(tmp), firmware_stub_command)
+        floors.append(pymavlink.run(floor_ticks))
+        light_ticks, light_wall_s = lockstep_run(duration_s, Path(tmp), light_controller_command)
+        floors.append(pymavlink.run(floor_ticks))
     floor = max(floors)  # best of before, between and after: another job only lowers it
     rate, light = ticks / wall_s, light_ticks / light_wall_s
     return {
