@@ -29,7 +29,6 @@ from firmware_stub.config import ConfigError
 from firmware_stub.vehicle import load_vehicle
 from firmware_stub.vehicle_math import wrap_angle
 from uuv_hil.hil.lockstep import LockstepError
-from uuv_hil.model.dynamics import FIDELITIES
 from uuv_hil.model.plant import DivergenceError, Plant
 from uuv_hil.scenario.config import Scenario, load_scenario
 from uuv_hil.scenario.runner import run_scenario
@@ -127,10 +126,9 @@ def run_variant(path: str, index: int, variant: Variant, transport: str | None) 
 
 
 def _warm_up() -> None:
-    """Worker initializer: load every fidelity's compiled kernel before the first variant."""
-    vehicle = load_vehicle(_WARM_UP_VEHICLE)
-    for fidelity in FIDELITIES:
-        Plant(vehicle, fidelity=fidelity, dt_s=1e-3).advance(1e-3)
+    """Worker initializer: load the compiled plant kernel (one for every fidelity) before
+    the first variant, so a worker's first run is timed like its others."""
+    Plant(load_vehicle(_WARM_UP_VEHICLE), dt_s=1e-3).advance(1e-3)
 
 
 def default_workers() -> int:
