@@ -23,6 +23,7 @@ from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, wrap_a
 from uuv_hil.hil.links import InProcessLink, Link
 from uuv_hil.hil.lockstep import LockstepOptions, LockstepSession
 from uuv_hil.model.plant import Plant, VehicleState
+from uuv_hil.recording.tee import RunSink
 from uuv_hil.scenario.config import Check, Scenario
 
 
@@ -50,16 +51,6 @@ def build_plant(scenario: Scenario) -> Plant:
         current=scenario.current,
         ideal_thrusters=scenario.thrusters == "ideal",
     )
-
-
-class Recorder(Protocol):
-    """What the runner tells a logger (uuv_hil.recording implements it)."""
-
-    def state(self, state: VehicleState, pwm_us: np.ndarray | None = None) -> None: ...
-    def controller(
-        self, time_s: float, reference_eta: Any, error_eta: Any, wrench: Any
-    ) -> None: ...
-    def mavlink(self, time_s: float, direction: str, raw: bytes) -> None: ...
 
 
 class Commander(Protocol):
@@ -112,7 +103,7 @@ def build_commander(
     scenario: Scenario,
     link: Link | None,
     options: LockstepOptions,
-    recorder: Recorder | None,
+    recorder: RunSink | None,
 ) -> AbstractContextManager[Commander]:
     """The scenario's transport; for lockstep over `link`, or to the scenario's own law
     in-process (an in-memory pipe) when link is None."""
@@ -125,7 +116,7 @@ def build_commander(
 
 def run_scenario(
     scenario: Scenario,
-    recorder: Recorder | None = None,
+    recorder: RunSink | None = None,
     *,
     link: Link | None = None,
     lockstep: LockstepOptions | None = None,
@@ -169,7 +160,7 @@ def _pwm(plant: Plant, state: VehicleState) -> np.ndarray:
     return plant.vehicle.thrust_curve.pwm(state.thrust_commanded_n)
 
 
-def record_tick(recorder: Recorder, plant: Plant, state: VehicleState, demand: Demand) -> None:
+def record_tick(recorder: RunSink, plant: Plant, state: VehicleState, demand: Demand) -> None:
     recorder.state(state, _pwm(plant, state))
     if demand.reference_eta is not None:
         recorder.controller(state.time_s, demand.reference_eta, demand.error_eta, demand.wrench)
