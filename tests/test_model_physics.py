@@ -93,7 +93,7 @@ def test_kinetic_energy_is_conserved_without_damping_or_restoring() -> None:
         plant.advance(0.1)
         nu = plant.state().nu
         drift = max(drift, abs(0.5 * nu @ M @ nu - energy0) / energy0)
-    # measured: 2e-12 relative over 10 s at dt = 1 ms (RK4 error plus round-off)
+    # measured: 4.6e-13 relative over 10 s at dt = 1 ms (RK4 error plus round-off)
     assert drift < 1e-9
     assert not np.allclose(plant.state().nu, nu0)  # the motion is not trivial
 
