@@ -10,6 +10,7 @@ from typing import Any
 
 from firmware_stub.config import ConfigError
 from firmware_stub.vehicle_math import DOF_NAMES
+from uuv_hil.commands.options import add_log_options
 from uuv_hil.hil import cli as hil_cli
 from uuv_hil.hil.lockstep import LockstepError
 from uuv_hil.model.plant import DivergenceError
@@ -42,15 +43,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OUT.json",
         help="write the summary JSON (a list when several scenarios ran)",
     )
-    log = p.add_mutually_exclusive_group()
-    log.add_argument(
-        "--log",
-        type=Path,
-        metavar="PATH",
-        help="MCAP log file (one scenario) or folder (several); "
+    add_log_options(
+        p,
+        "MCAP log file (one scenario) or folder (several); "
         "default logs/<UTC timestamp>_<scenario>.mcap",
     )
-    log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.add_argument(
         "--rrd",
         action="store_true",

@@ -19,6 +19,7 @@ from firmware_stub.signing import load_key
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.ardusub.sensors import Home
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
+from uuv_hil.commands.options import add_log_options
 from uuv_hil.loop_stats import LoopStats
 from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
@@ -88,14 +89,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="report ground-truth position (as with a DVL): LOCAL_POSITION_NED, lat/lon",
     )
-    log = p.add_mutually_exclusive_group()
-    log.add_argument(
-        "--log",
-        type=Path,
-        metavar="PATH",
-        help="MCAP log of the session (default logs/<UTC timestamp>_sim_<vehicle>.mcap)",
+    add_log_options(
+        p,
+        "MCAP log of the session (default logs/<UTC timestamp>_sim_<vehicle>.mcap)",
     )
-    log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.add_argument(
         "--stats-json",
         type=Path,

@@ -1,0 +1,13 @@
+"""Options several subcommands share, spelled and explained the same way everywhere."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_log_options(parser: argparse.ArgumentParser, log_help: str) -> None:
+    """`--log PATH` / `--no-log`: where the run's MCAP log goes, or none at all."""
+    log = parser.add_mutually_exclusive_group()
+    log.add_argument("--log", type=Path, metavar="PATH", help=log_help)
+    log.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
