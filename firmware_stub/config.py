@@ -6,6 +6,7 @@ Unknown keys are errors, so a typo never silently falls back to a default.
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(path, "", "file not found") from None
+        raise ConfigError(path, "", "file not found (check the path)") from None
     except IsADirectoryError:
         raise ConfigError(path, "", "is a directory, expected a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
@@ -179,7 +180,14 @@ class TableReader:
         """Raise on the first key that was never read (a typo or an unsupported option)."""
         for name in self.data:
             if name not in self._used:
-                raise self.error(name, "unknown key" + _unit_hint(name))
+                raise self.error(name, "unknown key" + (_unit_hint(name) or self._known(name)))
+
+    def _known(self, name: str) -> str:
+        """The fix for an unknown key: the key it probably meant, else the keys there are."""
+        close = difflib.get_close_matches(name, sorted(self._used), n=1)
+        if close:
+            return f"; did you mean {close[0]}?"
+        return f"; remove it (keys here: {', '.join(sorted(self._used)) or 'none'})"
 
 
 def _si_name(name: str) -> str | None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
+from typing import NoReturn
 
 from firmware_stub.config import ConfigError
 
@@ -18,8 +20,26 @@ COMMANDS = ("run", "sweep", "estimate", "log", "replay", "sim", "bench")
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Usage mistakes as one line, naming the help that shows the right usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def output_file(option: str, path: Path) -> Path:
+    """An output file whose folder exists or can be made; otherwise a one-line ConfigError."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(
+            option, str(path), f"cannot make its folder ({exc.strerror}): choose a writable path"
+        ) from None
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="uuv-hil",
         description="Hardware-in-the-loop simulator, ArduSub-style MAVLink bridge and MCAP "
         "logger for small underwater vehicles.",

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from uuv_hil.bench import MEASUREMENTS, format_report, run_bench
+from uuv_hil.cli import output_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,9 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.json:
+        output_file("--json", args.json)  # refuse before the benchmarks run, not after
     report = run_bench(args.only, quick=args.quick)
     print(format_report(report))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from uuv_hil.cli import output_file
 from uuv_hil.recording.logfile import describe, read_info, recover
 
 
@@ -30,7 +31,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    result = recover(args.broken, args.out)
+    result = recover(args.broken, output_file("OUT.mcap", args.out))
     end = "no messages" if result.end_s is None else f"up to t = {result.end_s:.3f} s"
     state = "was already finalised" if result.was_finalised else "was cut short"
     print(

@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from uuv_hil.cli import output_file
 from uuv_hil.replay.rerun_views import replay, require_display
 
 
@@ -34,6 +35,8 @@ def main(args: argparse.Namespace) -> int:
     if args.spawn:
         require_display("--spawn")
     rrd = None if args.spawn or args.connect else args.rrd or args.log.with_suffix(".rrd")
+    if rrd is not None:
+        output_file("--rrd", rrd)
     started = time.perf_counter()
     run = replay(args.log, rrd=rrd, spawn=args.spawn, connect=args.connect)
     where = rrd or ("a new viewer" if args.spawn else args.connect)

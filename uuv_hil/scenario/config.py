@@ -125,7 +125,9 @@ def _apply_override(data: dict[str, Any], key: str, value: Any, path: Path) -> N
 def _read_scenario(top: TableReader, path: Path) -> Scenario:
     vehicle_path = (path.parent / top.string("vehicle")).resolve()
     if not vehicle_path.is_file():
-        raise top.error("vehicle", f"no vehicle file at {vehicle_path}")
+        raise top.error(
+            "vehicle", f"no vehicle file at {vehicle_path} (the path is relative to this file)"
+        )
     vehicle = load_vehicle(vehicle_path)
     dt = top.number("dt_s", positive=True, maximum=0.1)
     rate = top.number("control_rate_hz", positive=True, maximum=1e4)
