@@ -83,7 +83,9 @@ class TableReader:
             for other in self.data:
                 if _si_name(other) == name:
                     raise self.error(other, "unknown key" + _unit_hint(other))
-            raise self.error(name, "missing required key")
+            typo = difflib.get_close_matches(name, [k for k in self.data if k not in self._used])
+            hint = f" (is {typo[0]} a misspelling of it?)" if typo else f" (add {name} = ...)"
+            raise self.error(name, "missing required key" + hint)
         return default
 
     def number(
