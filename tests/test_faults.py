@@ -10,15 +10,26 @@ import time
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.config import ConfigError
-from tests.conftest import THESIS_SCENARIOS
+from firmware_stub.vehicle import load_vehicle
+from tests.conftest import THESIS_SCENARIOS, VEHICLES
 from tests.test_ardusub_support import free_udp_port
+from uuv_hil.ardusub.vehicle import ArduSubVehicle
 from uuv_hil.hil.links import UdpLink
 from uuv_hil.hil.lockstep import LockstepError, LockstepOptions
 from uuv_hil.scenario.config import load_scenario
 from uuv_hil.scenario.runner import run_scenario
-from uuv_hil.transport.faults import FaultyChannel, FaultyLink, LinkFaults, parse_faults
+from uuv_hil.transport.faults import (
+    FaultyChannel,
+    FaultyFrameLink,
+    FaultyLink,
+    LinkFaults,
+    parse_faults,
+)
+from uuv_hil.transport.memory import MemoryLink
+from uuv_hil.transport.router import Router
 
 N = 20_000
 SCENARIO = THESIS_SCENARIOS / "pd_thrusters_case1.toml"
@@ -182,3 +193,26 @@ def test_faulty_link_over_udp_delays_both_ways():
     finally:
         peer.close()
         link.close()
+
+
+def test_sim_endpoint_with_faults_loses_and_delays_both_ways():
+    """`uuv-hil sim --faults`: a FaultyFrameLink around an endpoint, here a MemoryLink."""
+
+    def session(faults: LinkFaults) -> tuple[int, int]:
+        """Frames the vehicle took in and messages the client got, from 400 pings."""
+        vehicle = ArduSubVehicle(load_vehicle(VEHICLES / "bluerov2.toml"))
+        client = MemoryLink(0)
+        router = Router(vehicle, [FaultyFrameLink(client, faults)])
+        got = 0
+        for i in range(400):
+            client.client_send(mavlink.MAVLink_timesync_message(0, i))
+            router.pump(0.01 * (i + 1))
+            got += len(client.client_receive())
+        return vehicle.comm_frames, got
+
+    frames, messages = session(LinkFaults())
+    lossy_frames, lossy_messages = session(LinkFaults(loss=0.5, seed=2))
+    assert frames == 400 and within_binomial(lossy_frames, 400, 0.5)
+    assert 0.35 * messages < lossy_messages < 0.65 * messages
+    delayed_frames, delayed_messages = session(LinkFaults(delay_s=60.0))
+    assert delayed_frames == 0 and delayed_messages == 0  # nothing due within the test
