@@ -131,6 +131,12 @@ def _warm_up() -> None:
     Plant(load_vehicle(_WARM_UP_VEHICLE), dt_s=1e-3).advance(1e-3)
 
 
+def _pid_after(delay_s: float) -> int:
+    """The worker's pid, after delay_s (so one ready worker cannot take every probe)."""
+    time.sleep(delay_s)
+    return os.getpid()
+
+
 def default_workers() -> int:
     """All the cores this process may use."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -145,9 +151,13 @@ class SweepPool(AbstractContextManager["SweepPool"]):
             workers, mp_context=multiprocessing.get_context("spawn"), initializer=_warm_up
         )
 
-    def warm(self) -> None:
-        """Block until every worker has started and warmed up (for timing the runs alone)."""
-        list(self._executor.map(time.sleep, [0.2] * self.workers))
+    def warm(self, timeout_s: float = 120.0) -> None:
+        """Block until every worker has started and warmed up (for timing the runs alone):
+        a worker answers only after its initializer, so wait for `workers` distinct pids."""
+        answered: set[int] = set()
+        deadline = time.monotonic() + timeout_s
+        while len(answered) < self.workers and time.monotonic() < deadline:
+            answered.update(self._executor.map(_pid_after, [0.05] * self.workers))
 
     def run(
         self,
