@@ -100,7 +100,7 @@ class Snapshot:
 
 
 def _i16(value: float) -> int:
-    return int(np.clip(round(value), -32768, 32767))
+    return min(max(round(value), -32768), 32767)  # plain ints: np.clip costs ~5 us a call
 
 
 def heartbeat(s: Snapshot) -> list:
