@@ -103,3 +103,13 @@ def test_live_view_without_a_display_is_refused_at_once(tmp_path: Path) -> None:
     result = run_cli("run", scenario, "--no-log", "--rerun", env=env)
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1 and "display" in result.stderr
+
+
+@pytest.mark.timeout(120)
+def test_realistic_thrusters_saturate_without_pitching_the_vehicle_over() -> None:
+    # scale-into-limits saturation (as on the Pi): the surge demand saturates the rear pair, the
+    # heave pair keeps holding the vehicle level and at depth
+    path = THESIS_SCENARIOS.parent / "examples" / "thesis_realistic_thrusters.toml"
+    summary = run_scenario(load_scenario(path))
+    assert summary["passed"], summary["checks"]
+    assert max(summary["initial_command"]["thrust_n"]) == pytest.approx(51.48)

@@ -31,8 +31,9 @@ from firmware_stub.control_law import ControlLaw
 from firmware_stub.hil import LockstepController
 from uuv_hil.hil.links import InProcessLink, Link, UdpLink
 from uuv_hil.hil.lockstep import DEFAULT_TIMEOUT_S, LockstepOptions
+from uuv_hil.recording.tee import RunSink
 from uuv_hil.scenario.config import Scenario, load_scenario
-from uuv_hil.scenario.runner import Recorder, run_scenario
+from uuv_hil.scenario.runner import run_scenario
 
 PROGRAM_CONNECT_TIMEOUT_S = 20.0  # a fresh Python process importing numpy and pymavlink
 
@@ -52,7 +53,7 @@ class HilRunner:
         controller: Any = None,
         command: Sequence[str] | None = None,
         timeout_s: float = DEFAULT_TIMEOUT_S,
-        recorder: Recorder | None = None,
+        recorder: RunSink | None = None,
         **overrides: Any,
     ) -> dict[str, Any]:
         """Run the scenario under mavlink-lockstep and return its summary."""

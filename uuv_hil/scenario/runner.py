@@ -28,17 +28,13 @@ from uuv_hil.scenario.config import Check, Scenario
 
 
 def build_law(scenario: Scenario) -> ControlLaw:
-    """The scenario's controller as a firmware_stub control law (what the Pi would run)."""
+    """The scenario's controller as a firmware_stub control law, saturating as the Pi does."""
     c = scenario.controller
     if c.kind == "open_loop":
         return ConstantThrust(scenario.vehicle, c.thrust_n)
-    pd = PDController(
-        scenario.vehicle,
-        c.k1,
-        c.k2,
-        saturate=c.output != "wrench" and scenario.thrusters != "ideal",
-    )
-    return PDLaw(pd, Mission.hold(c.reference_eta), c.output)
+    pd = PDController(scenario.vehicle, c.k1, c.k2, saturate=False)
+    limited = c.output != "wrench" and scenario.thrusters != "ideal"
+    return PDLaw(pd, Mission.hold(c.reference_eta), c.output, scale_saturation=limited)
 
 
 def build_plant(scenario: Scenario) -> Plant:
