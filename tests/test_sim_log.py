@@ -46,6 +46,9 @@ def test_sim_session_is_logged_to_mcap(tmp_path: Path) -> None:
             client.mav.heartbeat_send(6, 8, 0, 0, 0)
             heartbeat = client.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
         assert heartbeat is not None, "no heartbeat from uuv-hil sim"
+        for _ in range(3):  # frames sent while the session surely runs, to find in the log
+            client.mav.heartbeat_send(6, 8, 0, 0, 0)
+            time.sleep(0.2)
         _, stderr = proc.communicate(timeout=40)
     finally:
         proc.kill()
@@ -53,7 +56,7 @@ def test_sim_session_is_logged_to_mcap(tmp_path: Path) -> None:
     assert proc.returncode == 0, stderr
     info = read_info(log)
     counts = {t.topic: t.count for t in info.topics}
-    assert counts["/mavlink/to_vehicle"] >= 1  # our heartbeats
+    assert counts["/mavlink/to_vehicle"] >= 1, (counts, stderr)  # our heartbeats
     assert counts["/mavlink/from_vehicle"] > 10  # its telemetry
     # 50 Hz of simulated time over 6 s is 300; a loaded machine pumps less often than 50 Hz
     assert 200 <= counts["/vehicle/state"] <= 301
