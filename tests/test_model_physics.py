@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from firmware_stub.vehicle import Vehicle, load_vehicle
+from tests.conftest import VEHICLES
 from uuv_hil.model.current import CurrentModel, OceanCurrent
 from uuv_hil.model.dynamics import coriolis_matrix, model_params
 from uuv_hil.model.kinematics import (
@@ -19,7 +20,6 @@ from uuv_hil.model.kinematics import (
     rotation_from_quaternion,
 )
 from uuv_hil.model.plant import DivergenceError, Plant
-from tests.conftest import VEHICLES
 
 
 def neutral(vehicle: Vehicle, **changes: object) -> Vehicle:
