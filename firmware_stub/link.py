@@ -80,6 +80,8 @@ class VehicleLink:
         self.last_vehicle_heartbeat_s = -float("inf")
         self.last_vehicle_message_s = -float("inf")
         self.refused_frames = 0
+        self.dropped_partial_frames = 0
+        self._datagrams = isinstance(self.master, mavutil.mavudp)
         self.statustext = ""
         self._next_heartbeat_s = -float("inf")
 
@@ -89,13 +91,43 @@ class VehicleLink:
     def poll(self, timeout_s: float) -> list[Message]:
         """Messages from the vehicle: waits up to timeout_s for the first, then drains."""
         self.heartbeat_if_due()
-        first = self.master.recv_match(blocking=True, timeout=max(timeout_s, 1e-3))
+        first = self._receive(max(timeout_s, 1e-3))
         msgs = [first] if first is not None else []
-        while (msg := self.master.recv_match(blocking=False)) is not None:
+        while (msg := self._receive(0.0)) is not None:
             msgs.append(msg)
         msgs = [m for m in msgs if self._note(m)]
         self._check_alive()
         return msgs
+
+    def _receive(self, timeout_s: float) -> Message | None:
+        """The next message, waiting up to timeout_s of wall time.
+
+        pymavlink parses a UDP link as one byte stream; a datagram only ever holds whole
+        frames, so bytes left over once a datagram's frames are parsed are a broken frame.
+        They are dropped before the next datagram is read, so that they cannot swallow it.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if self._datagrams and self.master.mav.buf_len() > 0:
+                msg = self.master.mav.parse_char(b"")
+                if msg is not None:
+                    self.master.post_message(msg)
+                    return msg
+                self._drop_partial_frame()
+            msg = self.master.recv_msg()
+            if msg is not None:
+                return msg
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self.master.select(min(remaining, 0.05))
+
+    def _drop_partial_frame(self) -> None:
+        parser = self.master.mav
+        parser.buf = bytearray()
+        parser.buf_index = 0
+        parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.dropped_partial_frames += 1
 
     def _check_alive(self) -> None:
         silent_s = self.clock() - self.last_vehicle_message_s

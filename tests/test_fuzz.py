@@ -41,9 +41,6 @@ SEED = 6
 # so the kernel's socket buffer never overflows).
 CONTROLLER_BATCH = 100
 ANSWER_TIMEOUT_S = 5.0
-# A datagram of zeros: whatever partial frame the controller's stream parser holds is
-# completed (and dropped as bad) by it, and the rest is skipped byte by byte.
-PARSER_FLUSH = bytes(300)
 
 
 def of_type(messages: list, kind: str) -> list:
@@ -137,7 +134,6 @@ class FuzzedController:
 
     def answer(self, time_usec: int) -> mavlink.MAVLink_message:
         """Send a tick and return the HIL_ACTUATOR_CONTROLS that echoes it."""
-        self.link.send(PARSER_FLUSH)
         for msg in tick_messages(time_usec):
             self.link.send(msg.pack(self.encoder))
         deadline = time.monotonic() + ANSWER_TIMEOUT_S
