@@ -22,6 +22,7 @@ import numpy as np
 
 from firmware_stub.vehicle import Vehicle
 from firmware_stub.vehicle_math import (
+    cross,
     euler_rate_matrix,
     restoring_forces,
     rotation_matrix,
@@ -79,9 +80,7 @@ class PDController:
         error[3:] = wrap_angle(error[3:])
         error_dot = eta_dot - reference.eta_dot
         a = reference.eta_ddot - self.k1 * error - self.k2 * error_dot
-        nu_dot_d = np.concatenate(
-            [R.T @ a[:3] - np.cross(nu[3:], nu[:3]), np.linalg.solve(T, a[3:])]
-        )
+        nu_dot_d = np.concatenate([R.T @ a[:3] - cross(nu[3:], nu[:3]), np.linalg.solve(T, a[3:])])
         v = self.vehicle
         damping = (v.damping_linear + v.damping_quadratic * np.abs(nu)) * nu
         g = restoring_forces(R, v.weight_n, v.buoyancy_n, v.r_G_m, v.r_B_m)

@@ -20,6 +20,13 @@ def skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors; np.cross costs ten times more on vectors this small."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """R_b^n = Rz(psi) Ry(theta) Rx(phi), body FRD to NED (thesis eq. 4.9)."""
     cphi, sphi = np.cos(phi), np.sin(phi)
@@ -96,4 +103,4 @@ def restoring_forces(
     k_b = R[2, :]  # R^T e_z: the NED down axis seen in the body frame
     f_g = weight_n * k_b
     f_b = -buoyancy_n * k_b
-    return -np.concatenate([f_g + f_b, np.cross(r_G, f_g) + np.cross(r_B, f_b)])
+    return -np.concatenate([f_g + f_b, cross(r_G, f_g) + cross(r_B, f_b)])

@@ -13,6 +13,7 @@ from firmware_stub.thrust_curve import ThrustCurve
 from firmware_stub.vehicle import load_vehicle
 from firmware_stub.vehicle_math import (
     allocation_matrix,
+    cross,
     euler_rate_matrix,
     restoring_forces,
     rotation_matrix,
@@ -93,3 +94,14 @@ def test_euler_rotation_matches_quaternion_rotation(phi: float, theta: float, ps
     )
     T = euler_rate_matrix(phi, theta)
     assert np.isfinite(T).all()
+
+
+vec3 = st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(vec3, vec3)
+def test_cross_matches_numpy(a: list[float], b: list[float]) -> None:
+    np.testing.assert_allclose(
+        cross(np.array(a), np.array(b)), np.cross(a, b), rtol=1e-12, atol=1e-9
+    )
