@@ -68,8 +68,10 @@ def coriolis_matrix(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     M = 0.5 * (M + M.T)
     a = M[:3, :3] @ nu[:3] + M[:3, 3:] @ nu[3:]
     b = M[3:, :3] @ nu[:3] + M[3:, 3:] @ nu[3:]
-    Sa, Sb = skew(a), skew(b)
-    return np.block([[np.zeros((3, 3)), -Sa], [-Sa, -Sb]])
+    C = np.zeros((6, 6))  # [[0, -S(a)], [-S(a), -S(b)]], filled in place (np.block is slow)
+    C[:3, 3:] = C[3:, :3] = -skew(a)
+    C[3:, 3:] = -skew(b)
+    return C
 
 
 def damping_forces(D_lin: np.ndarray, D_quad: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
