@@ -8,17 +8,12 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.link import VehicleLink
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.test_ardusub_support import free_udp_port
 
 
 @pytest.mark.timeout(30)
 def test_a_truncated_datagram_does_not_swallow_the_next_one() -> None:
-    port = _free_port()
+    port = free_udp_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     vehicle = mavlink.MAVLink(None, 1, 1)
     heartbeat = bytes(vehicle.heartbeat_encode(12, 3, 81, 19, 3).pack(vehicle))
