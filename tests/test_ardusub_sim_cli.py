@@ -103,6 +103,38 @@ class Output:
             time.sleep(0.05)
 
 
+class Mavproxy:
+    """MAVProxy (from the test extra) driven through its stdin, as a user types commands."""
+
+    def __init__(self, master: str, cwd: Path) -> None:
+        script = MAVPROXY if MAVPROXY.exists() else Path(shutil.which("mavproxy.py") or "")
+        assert script.exists(), "install the test extra: pip install -e '.[test]'"
+        self.process = subprocess.Popen(
+            [sys.executable, str(script), f"--master={master}"],
+            cwd=cwd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.output = Output(self.process.stdout)
+
+    def say(self, command: str) -> None:
+        self.process.stdin.write(command + "\n")
+        self.process.stdin.flush()
+
+
+def stop(*processes: subprocess.Popen) -> None:
+    """Terminate the processes; kill what has not exited 10 s later."""
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+
+
 @pytest.mark.timeout(150)
 def test_mavproxy_drives_the_vehicle_forward(tmp_path):
     gcs_port, companion_port = free_udp_port(), free_udp_port()
@@ -116,31 +148,17 @@ def test_mavproxy_drives_the_vehicle_forward(tmp_path):
         "--duration",
         "120",
     )
-    mavproxy = str(MAVPROXY if MAVPROXY.exists() else shutil.which("mavproxy.py"))
-    assert Path(mavproxy).exists(), "install the test extra: pip install -e '.[test]'"
-    proxy = subprocess.Popen(
-        [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{gcs_port}"],
-        cwd=tmp_path,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    proxy_output = Output(proxy.stdout)
+    proxy = Mavproxy(f"udpin:127.0.0.1:{gcs_port}", tmp_path)
     # A second client, not the GCS, watches the vehicle on the companion endpoint.
     observer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{companion_port}", source_system=254)
 
-    def say(command: str) -> None:
-        proxy.stdin.write(command + "\n")
-        proxy.stdin.flush()
-
     try:
-        proxy_output.wait_for("online system 1", timeout_s=60)
-        say("mode STABILIZE")
+        proxy.output.wait_for("online system 1", timeout_s=60)
+        proxy.say("mode STABILIZE")
         wait_for(observer, lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 0, poke=True)
-        say("arm throttle")
+        proxy.say("arm throttle")
         wait_for(observer, lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & 128, poke=True)
-        say("rc 5 1700")
+        proxy.say("rc 5 1700")
         servo = wait_for(
             observer,
             lambda m: m.get_type() == "SERVO_OUTPUT_RAW" and m.servo3_raw > 1600,
@@ -152,13 +170,7 @@ def test_mavproxy_drives_the_vehicle_forward(tmp_path):
             observer, lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.x > 1.0, poke=True
         )
         assert moved.vx > 0.2 and abs(moved.y) < 0.5  # forward is north: it started facing 0
-        proxy_output.wait_for("ARMED")
+        proxy.output.wait_for("ARMED")
     finally:
         observer.close()
-        for process in (proxy, sim):
-            process.terminate()
-        for process in (proxy, sim):
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(proxy.process, sim)

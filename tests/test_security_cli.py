@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -21,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.signing import accept_unsigned, key_from_passphrase
 from tests.conftest import ROOT, VEHICLES, run_cli
-from tests.test_ardusub_sim_cli import MAVPROXY, Output, start_sim, wait_for
+from tests.test_ardusub_sim_cli import Mavproxy, start_sim, stop, wait_for
 from tests.test_ardusub_support import free_udp_port
 from uuv_hil import cli
 from uuv_hil.commands import sim
@@ -67,10 +66,6 @@ def wait_poking(conn, predicate, poke, timeout_s: float = 20.0):
 
 def is_armed(msg: mavlink.MAVLink_message) -> bool:
     return msg.get_type() == "HEARTBEAT" and bool(msg.base_mode & 128)
-
-
-def mavproxy_script() -> str:
-    return str(MAVPROXY if MAVPROXY.exists() else shutil.which("mavproxy.py"))
 
 
 def arm_command(arm: bool) -> mavlink.MAVLink_command_long_message:
@@ -219,42 +214,27 @@ def test_mavproxy_signing_key_commands_a_signed_simulator(tmp_path):
     simulator = start_sim("bluerov2", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
                           "--mavlink", f"udpin:127.0.0.1:{companion_port}",
                           "--duration", "120", "--no-log", "--signing-key", str(key))  # fmt: skip
-    proxy = subprocess.Popen(
-        [sys.executable, mavproxy_script(), f"--master=udpin:127.0.0.1:{gcs_port}"],
-        cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    proxy_output = Output(proxy.stdout)
+    proxy = Mavproxy(f"udpin:127.0.0.1:{gcs_port}", tmp_path)
     observer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{companion_port}", source_system=254)
 
-    def say(command: str) -> None:
-        proxy.stdin.write(command + "\n")
-        proxy.stdin.flush()
-
     try:
-        proxy_output.wait_for("online system 1", timeout_s=60)
-        say("arm throttle")  # unsigned: refused
+        proxy.output.wait_for("online system 1", timeout_s=60)
+        proxy.say("arm throttle")  # unsigned: refused
         refused = wait_for(
             observer,
             lambda m: m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "REFUSED",
             poke=True,
         )
         assert refused.value >= 1
-        say(f"signing key {PASSPHRASE}")
-        proxy_output.wait_for("Setup signing key")
+        proxy.say(f"signing key {PASSPHRASE}")
+        proxy.output.wait_for("Setup signing key")
         for _ in range(10):  # PreArm refuses during the first second of simulated time
-            say("arm throttle")
+            proxy.say("arm throttle")
             with contextlib.suppress(AssertionError):
                 wait_for(observer, is_armed, timeout_s=3.0, poke=True)
                 break
         else:
-            raise AssertionError(f"MAVProxy could not arm: {proxy_output.lines[-10:]}")
+            raise AssertionError(f"MAVProxy could not arm: {proxy.output.lines[-10:]}")
     finally:
         observer.close()
-        for process in (proxy, simulator):
-            process.terminate()
-        for process in (proxy, simulator):
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(proxy.process, simulator)
