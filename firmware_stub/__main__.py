@@ -126,8 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     wrench = args.output == "hil-wrench"
     limited = not (wrench or args.ideal_thrusters)
-    pd = PDController(vehicle, args.k1, args.k2, saturate=False)
-    law = PDLaw(pd, mission, "wrench" if wrench else "thrusters", scale_saturation=limited)
+    pd = PDController(vehicle, args.k1, args.k2, saturate=limited)
+    law = PDLaw(pd, mission, "wrench" if wrench else "thrusters")
     commands = ThrusterCommands(vehicle, args.output, channels)
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     # Lockstep: the simulator owns time and may pause between runs, so silence is no loss.

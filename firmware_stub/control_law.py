@@ -14,7 +14,6 @@ import numpy as np
 from firmware_stub.controller import PDController
 from firmware_stub.mission import Mission
 from firmware_stub.vehicle import Vehicle
-from firmware_stub.vehicle_math import restoring_forces, rotation_matrix
 
 OUTPUTS = ("thrusters", "wrench")
 
@@ -45,35 +44,10 @@ class ConstantThrust:
         return Demand(wrench=self.wrench, thrust_n=self.thrust_n)
 
 
-def scale_into_limits(vehicle: Vehicle, eta: np.ndarray, thrust_n: np.ndarray) -> np.ndarray:
-    """Saturate by keeping the hydrostatic part U_g = L^+ g(eta) and scaling the rest.
-
-    U = U_g + s (U - U_g) with the largest s in [0, 1] that keeps every thruster within
-    [-max_reverse_n, max_forward_n]. Unlike clipping each thruster (eq. 4.52), the
-    correction keeps its direction: when both heave thrusters of the thesis vehicle clip at
-    the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
-    """
-    g = restoring_forces(
-        rotation_matrix(*eta[3:]),
-        vehicle.weight_n,
-        vehicle.buoyancy_n,
-        vehicle.r_G_m,
-        vehicle.r_B_m,
-    )
-    low, high = -vehicle.max_reverse_n, vehicle.max_forward_n
-    hold = np.clip(vehicle.L_pinv @ g, low, high)
-    correction = thrust_n - hold
-    with np.errstate(divide="ignore", invalid="ignore"):
-        room = np.where(correction > 0, (high - hold) / correction, (low - hold) / correction)
-    scale = float(np.min(room[correction != 0], initial=1.0))
-    return hold + min(max(scale, 0.0), 1.0) * correction
-
-
 class PDLaw:
     """The thesis PD (eq. 5.53) tracking a mission; output as thruster forces or a wrench.
 
-    scale_saturation: give the PD controller `saturate=False` and saturate with
-    `scale_into_limits` instead (the Pi controller's choice for real thrusters).
+    Saturation is the PD controller's (`PDController(saturate=...)`).
     """
 
     def __init__(
@@ -81,25 +55,19 @@ class PDLaw:
         pd: PDController,
         mission: Mission,
         output: str = "thrusters",
-        *,
-        scale_saturation: bool = False,
     ) -> None:
         if output not in OUTPUTS:
             raise ValueError(f"output must be one of {OUTPUTS}, got {output!r}")
         self.pd = pd
         self.mission = mission
         self.apply_wrench = output == "wrench"
-        self.scale_saturation = scale_saturation
 
     def demand(self, time_s: float, eta: np.ndarray, nu: np.ndarray) -> Demand:
         reference = self.mission.reference(time_s)
         out = self.pd.update(eta, nu, reference)
-        thrust = out.thrust_n
-        if self.scale_saturation:
-            thrust = scale_into_limits(self.pd.vehicle, eta, thrust)
         return Demand(
             wrench=out.wrench,
-            thrust_n=thrust,
+            thrust_n=out.thrust_n,
             apply_wrench=self.apply_wrench,
             reference_eta=reference.eta,
             error_eta=out.error,

@@ -11,7 +11,7 @@ the body frame (nu1_dot = R^T a1 - omega x nu1, omega_dot = T^-1 a2, neglecting 
 small while roll and pitch stay small), and tau = M nu_dot_d + D(nu) nu + g(eta) with the
 thesis's diagonal model M and D. For a level vehicle at rest with psi = 0 this is exactly
 eq. 5.53 per DOF, so the needed forces of Table 5.2 follow. Thruster forces are
-U = L^+ tau (eq. 4.51), saturated to the thrusters' limits when asked.
+U = L^+ tau (eq. 4.51), brought within the thrusters' limits when asked (`scale_into_limits`).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class ControlOutput:
     """What one control update demands."""
 
     wrench: np.ndarray  # tau = [X Y Z K M N], body frame
-    thrust_n: np.ndarray  # U = L^+ tau per thruster (saturated if the controller saturates)
+    thrust_n: np.ndarray  # U = L^+ tau per thruster (within limits if the controller saturates)
     error: np.ndarray  # e = eta - eta_r, angles wrapped to [-pi, pi)
 
 
@@ -85,6 +85,24 @@ class PDController:
         damping = (v.damping_linear + v.damping_quadratic * np.abs(nu)) * nu
         g = restoring_forces(R, v.weight_n, v.buoyancy_n, v.r_G_m, v.r_B_m)
         wrench = self.m * nu_dot_d + damping + g
-        limits = (v.max_reverse_n, v.max_forward_n) if self.saturate else (None, None)
-        thrust = thruster_allocation(v.L_pinv, wrench, *limits)
+        thrust = thruster_allocation(v.L_pinv, wrench)
+        if self.saturate:
+            thrust = scale_into_limits(v, g, thrust)
         return ControlOutput(wrench=wrench, thrust_n=thrust, error=error)
+
+
+def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> np.ndarray:
+    """Saturate by keeping the hydrostatic part U_g = L^+ g(eta) and scaling the rest.
+
+    U = U_g + s (U - U_g) with the largest s in [0, 1] that keeps every thruster within
+    [-max_reverse_n, max_forward_n]. Unlike clipping each thruster (eq. 4.52), the
+    correction keeps its direction: when both heave thrusters of the thesis vehicle clip at
+    the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
+    """
+    low, high = -vehicle.max_reverse_n, vehicle.max_forward_n
+    hold = np.clip(vehicle.L_pinv @ g, low, high)
+    correction = thrust_n - hold
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(correction > 0, (high - hold) / correction, (low - hold) / correction)
+    scale = float(np.min(room[correction != 0], initial=1.0))
+    return hold + min(max(scale, 0.0), 1.0) * correction

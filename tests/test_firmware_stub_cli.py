@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.config import ConfigError
-from firmware_stub.control_law import scale_into_limits
+from firmware_stub.controller import scale_into_limits
 from firmware_stub.mission import load_mission, parse_setpoint
 from firmware_stub.vehicle import Vehicle
 from tests.conftest import ROOT, THESIS_SCENARIOS, VEHICLES
@@ -148,9 +148,10 @@ def test_mission_holds_each_setpoint_until_the_next(tmp_path: Path) -> None:
 
 def test_scaled_saturation_keeps_the_correction_direction(thesis_vehicle: Vehicle) -> None:
     """Sunk 1 m: the lift demand saturates, but U3/U4 keep the pitch-free ratio 0.135/0.145."""
-    hold = thesis_vehicle.L_pinv @ np.array([0, 0, -76.678, 0, 0, 0])
+    g = np.array([0, 0, -76.678, 0, 0, 0])  # g(eta) of the level thesis vehicle
+    hold = thesis_vehicle.L_pinv @ g
     demand = hold + thesis_vehicle.L_pinv @ np.array([0, 0, -400.0, 0, 0, 0])
-    thrust = scale_into_limits(thesis_vehicle, np.zeros(6), demand)
+    thrust = scale_into_limits(thesis_vehicle, g, demand)
     assert np.all(thrust <= thesis_vehicle.max_forward_n + 1e-9)
     assert max(thrust) == pytest.approx(thesis_vehicle.max_forward_n[0])
     assert thrust[2] / thrust[3] == pytest.approx(0.135 / 0.145)

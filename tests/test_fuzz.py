@@ -178,8 +178,8 @@ def test_controller_survives_fuzzing_and_answers_correctly():
     assert "Traceback" not in stderr
 
     vehicle = load_vehicle(ROOT / "configs/vehicles/thesis_uuv.toml")
-    pd = PDController(vehicle, 9.0, 6.0, saturate=False)
-    law = PDLaw(pd, Mission.hold(parse_setpoint("x=0,z=1")), "thrusters", scale_saturation=True)
+    pd = PDController(vehicle, 9.0, 6.0, saturate=True)
+    law = PDLaw(pd, Mission.hold(parse_setpoint("x=0,z=1")), "thrusters")
     unfuzzed = LockstepController(vehicle, law)
     encoder, parser = mavlink.MAVLink(None, 1, 1), frame_parser()
     replies = []

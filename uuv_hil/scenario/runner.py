@@ -32,9 +32,9 @@ def build_law(scenario: Scenario) -> ControlLaw:
     c = scenario.controller
     if c.kind == "open_loop":
         return ConstantThrust(scenario.vehicle, c.thrust_n)
-    pd = PDController(scenario.vehicle, c.k1, c.k2, saturate=False)
     limited = c.output != "wrench" and scenario.thrusters != "ideal"
-    return PDLaw(pd, Mission.hold(c.reference_eta), c.output, scale_saturation=limited)
+    pd = PDController(scenario.vehicle, c.k1, c.k2, saturate=limited)
+    return PDLaw(pd, Mission.hold(c.reference_eta), c.output)
 
 
 def build_plant(scenario: Scenario) -> Plant:
