@@ -73,22 +73,14 @@ def saturate_thrust(
     return np.clip(f, -np.asarray(max_reverse_n), np.asarray(max_forward_n))
 
 
-def thruster_allocation(
-    L_pinv: np.ndarray,
-    tau: np.ndarray,
-    max_reverse_n: np.ndarray | None = None,
-    max_forward_n: np.ndarray | None = None,
-) -> np.ndarray:
-    """Thruster forces U = L^+ tau (thesis eq. 4.51-4.52), saturated when limits are given.
+def thruster_allocation(L_pinv: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Thruster forces U = L^+ tau (thesis eq. 4.51-4.52), before any saturation.
 
     L^+ is the Moore-Penrose pseudo-inverse: the least-squares wrench in the directions the
     thrusters can reach, with minimum total squared thrust; unreachable components (sway and
     roll on the thesis vehicle) are silently dropped, which is the thesis's finding.
     """
-    f = L_pinv @ np.asarray(tau, dtype=float)
-    if max_reverse_n is None or max_forward_n is None:
-        return f
-    return saturate_thrust(f, max_reverse_n, max_forward_n)
+    return L_pinv @ np.asarray(tau, dtype=float)
 
 
 def restoring_forces(

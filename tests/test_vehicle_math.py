@@ -17,6 +17,7 @@ from firmware_stub.vehicle_math import (
     euler_rate_matrix,
     restoring_forces,
     rotation_matrix,
+    saturate_thrust,
     thruster_allocation,
 )
 from tests.conftest import VEHICLES
@@ -68,8 +69,10 @@ def test_allocation_columns_are_force_and_moment() -> None:
 
 def test_allocation_saturates_per_thruster() -> None:
     v = load_vehicle(VEHICLES / "thesis_uuv.toml")
-    f = thruster_allocation(
-        v.L_pinv, np.array([1355.0, 0, -76.678, 0, 0, 0]), v.max_reverse_n, v.max_forward_n
+    f = saturate_thrust(
+        thruster_allocation(v.L_pinv, np.array([1355.0, 0, -76.678, 0, 0, 0])),
+        v.max_reverse_n,
+        v.max_forward_n,
     )
     assert np.all(f <= v.max_forward_n) and np.all(f >= -v.max_reverse_n)
     assert f[0] == pytest.approx(51.48)
