@@ -15,11 +15,21 @@ import pytest
 
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from uuv_hil.model.actuators import ThrusterBank
-from uuv_hil.model.compiled import pack_params, rk4_steps, state_derivative_compiled
+from uuv_hil.model.compiled import (
+    force_terms_compiled,
+    pack_params,
+    rk4_steps,
+    state_derivative_compiled,
+)
 from uuv_hil.model.current import CurrentModel, OceanCurrent
-from uuv_hil.model.dynamics import FIDELITIES, model_params, state_derivative
+from uuv_hil.model.dynamics import FIDELITIES, force_terms, model_params, state_derivative
 from uuv_hil.model.integrator import rk4_step
-from uuv_hil.model.kinematics import euler_from_quaternion, quaternion_from_euler, unwrap_yaw
+from uuv_hil.model.kinematics import (
+    euler_from_quaternion,
+    quaternion_from_euler,
+    rotation_from_quaternion,
+    unwrap_yaw,
+)
 from uuv_hil.model.plant import STATE_COMPONENTS, DivergenceError, Plant
 
 VEHICLES = Path(__file__).resolve().parents[1] / "configs" / "vehicles"
@@ -86,7 +96,9 @@ def _random_state(rng: np.random.Generator) -> np.ndarray:
 
 @pytest.mark.parametrize("fidelity", FIDELITIES)
 @pytest.mark.parametrize("vehicle_name", VEHICLE_CASES)
-def test_derivative_matches_reference(vehicle_name: str, fidelity: str) -> None:
+def test_derivative_and_force_terms_match_reference(vehicle_name: str, fidelity: str) -> None:
+    """The kernel's derivative, and the snapshot's force breakdown (Plant.state) term by
+    term, against dynamics.state_derivative and dynamics.force_terms."""
     vehicle = VEHICLE_CASES[vehicle_name]()
     params = model_params(vehicle, fidelity)
     packed = pack_params(params)
@@ -98,6 +110,11 @@ def test_derivative_matches_reference(vehicle_name: str, fidelity: str) -> None:
         expected = state_derivative(x, tau, params, v_c)
         got = state_derivative_compiled(x, tau, packed, v_c)
         assert np.max(np.abs(got - expected)) <= TOLERANCE
+        terms = force_terms(rotation_from_quaternion(x[3:7]), x[7:13], tau, params, v_c)
+        rows, nu_dot = force_terms_compiled(x, tau, packed, v_c)
+        for row, term in zip(rows, terms, strict=True):
+            assert np.max(np.abs(row - term)) <= TOLERANCE
+        assert np.max(np.abs(nu_dot - expected[7:])) <= TOLERANCE
 
 
 def _command_at_random(
@@ -263,6 +280,16 @@ def test_command_switching_and_state_snapshot() -> None:
         state.thrust_actual_n, np.full(6, vehicle.thrust_curve.max_forward_n)
     )
     np.testing.assert_allclose(state.forces.thrust, vehicle.L @ state.thrust_actual_n)
+    reference = ReferencePlant(plant)
+    expected = force_terms(
+        rotation_from_quaternion(plant.x[3:7]),
+        plant.x[7:13],
+        vehicle.L @ state.thrust_actual_n,
+        reference.params,
+        plant.current.velocity_ned,
+    )
+    np.testing.assert_allclose(state.nu_dot, reference.params.M_inv @ expected.total(), atol=1e-9)
+    np.testing.assert_allclose(state.eta[3:5], euler_from_quaternion(state.quaternion)[:2])
     assert state.time_s == pytest.approx(0.2)
     with pytest.raises(ValueError, match="6 components"):
         plant.command_wrench([1.0, 2.0])

@@ -33,9 +33,12 @@ _SCALARS = 20  # [weight, buoyancy, coriolis (1.0 or 0.0), 0, 0, 0]
 _CENTRES = 21  # [r_G (3), r_B (3)]
 PARAM_ROWS = 22
 
-# Work rows inside rk4_steps: the four stages, the stage state, the candidate next state and
-# the derivative's scratch.
-_K1, _K2, _K3, _K4, _XS, _XN, _SCRATCH = range(7)
+# Rows of the force scratch F: ForceTerms' order, the relative velocity, the net force.
+_THRUST, _DAMPING, _RESTORING, _CORIOLIS, _NU_R, _NET = range(6)
+_FORCE_ROWS = 6
+
+# Work rows inside rk4_steps: the four stages, the stage state and the candidate next state.
+_K1, _K2, _K3, _K4, _XS, _XN = range(6)
 
 
 def pack_params(params: ModelParams) -> np.ndarray:
@@ -74,6 +77,67 @@ def _subtract_coriolis(P: np.ndarray, row: int, v: np.ndarray, out: np.ndarray) 
     out[5] += a0 * v[1] - a1 * v[0] + b0 * v[4] - b1 * v[3]
 
 
+@numba.njit(cache=True, inline="always")
+def _body_forces(
+    x: np.ndarray, tau: np.ndarray, v_c: np.ndarray, P: np.ndarray, F: np.ndarray
+) -> None:
+    """F[0:4] = the rows of `dynamics.ForceTerms`: tau, -D(nu_r) nu_r, -g(eta), -C nu;
+    F[4] = nu_r = nu - [R^T v_c; 0] (R_b^n(q), Fossen 2011 eq. 2.72), v_c the NED current.
+
+    F is (_FORCE_ROWS, 6) so that a stage of RK4 allocates nothing.
+    """
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    # Columns of R_b^n(q) = rows of R^T: what NED vectors look like in the body.
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r10 = 2.0 * (qx * qy + qz * qw)
+    r20 = 2.0 * (qx * qz - qy * qw)
+    r01 = 2.0 * (qx * qy - qz * qw)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r21 = 2.0 * (qy * qz + qx * qw)
+    r02 = 2.0 * (qx * qz + qy * qw)
+    r12 = 2.0 * (qy * qz - qx * qw)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    nu = x[7:13]
+    nu_r = F[_NU_R]
+    nu_r[0] = x[7] - (r00 * v_c[0] + r10 * v_c[1] + r20 * v_c[2])
+    nu_r[1] = x[8] - (r01 * v_c[0] + r11 * v_c[1] + r21 * v_c[2])
+    nu_r[2] = x[9] - (r02 * v_c[0] + r12 * v_c[1] + r22 * v_c[2])
+    nu_r[3], nu_r[4], nu_r[5] = x[10], x[11], x[12]
+    # -D(nu_r) nu_r (thesis eq. 4.43)
+    for i in range(6):
+        F[_THRUST, i] = tau[i]
+        F[_DAMPING, i] = -(P[_D_LIN, i] + P[_D_QUAD, i] * abs(nu_r[i])) * nu_r[i]
+        F[_CORIOLIS, i] = 0.0
+    # -g(eta) with k_b = R^T e_z, f_g = W k_b, f_b = -B k_b (thesis eq. 4.46-4.47)
+    W, B = P[_SCALARS, 0], P[_SCALARS, 1]
+    fg0, fg1, fg2 = W * r20, W * r21, W * r22
+    fb0, fb1, fb2 = -B * r20, -B * r21, -B * r22
+    gx, gy, gz = P[_CENTRES, 0], P[_CENTRES, 1], P[_CENTRES, 2]
+    bx, by, bz = P[_CENTRES, 3], P[_CENTRES, 4], P[_CENTRES, 5]
+    F[_RESTORING, 0] = fg0 + fb0
+    F[_RESTORING, 1] = fg1 + fb1
+    F[_RESTORING, 2] = fg2 + fb2
+    F[_RESTORING, 3] = (gy * fg2 - gz * fg1) + (by * fb2 - bz * fb1)
+    F[_RESTORING, 4] = (gz * fg0 - gx * fg2) + (bz * fb0 - bx * fb2)
+    F[_RESTORING, 5] = (gx * fg1 - gy * fg0) + (bx * fb1 - by * fb0)
+    # -C_RB(nu) nu - C_A(nu_r) nu_r (full fidelity only)
+    if P[_SCALARS, 2] != 0.0:
+        _subtract_coriolis(P, _M_RB, nu, F[_CORIOLIS])
+        _subtract_coriolis(P, _M_A, nu_r, F[_CORIOLIS])
+
+
+@numba.njit(cache=True, inline="always")
+def _acceleration(P: np.ndarray, F: np.ndarray, out: np.ndarray) -> None:
+    """out (6) = nu_dot = M^-1 (tau - C - D - g), the net force summed into F[_NET]."""
+    for j in range(6):
+        F[_NET, j] = F[_THRUST, j] + F[_DAMPING, j] + F[_RESTORING, j] + F[_CORIOLIS, j]
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += P[_M_INV + i, j] * F[_NET, j]
+        out[i] = acc
+
+
 @numba.njit(cache=True)
 def _derivative(
     x: np.ndarray,
@@ -81,67 +145,28 @@ def _derivative(
     v_c: np.ndarray,
     P: np.ndarray,
     out: np.ndarray,
-    scratch: np.ndarray,
+    F: np.ndarray,
 ) -> None:
     """out = f(x, tau) as `dynamics.state_derivative`, v_c the NED current.
 
-    scratch (12) holds nu_r and the net force, so that nothing is allocated per call.
+    F (_FORCE_ROWS, 6) is scratch for the force terms, so that nothing is allocated per stage.
     """
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
-    # R_b^n(q) (Fossen 2011 eq. 2.72)
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qz * qw)
-    r02 = 2.0 * (qx * qz + qy * qw)
-    r10 = 2.0 * (qx * qy + qz * qw)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qx * qw)
-    r20 = 2.0 * (qx * qz - qy * qw)
-    r21 = 2.0 * (qy * qz + qx * qw)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
     u, v, w, p, q, r = x[7], x[8], x[9], x[10], x[11], x[12]
-
-    out[0] = r00 * u + r01 * v + r02 * w
-    out[1] = r10 * u + r11 * v + r12 * w
-    out[2] = r20 * u + r21 * v + r22 * w
+    # p_dot = R_b^n(q) nu_1 (Fossen 2011 eq. 2.72)
+    out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * u + 2.0 * (qx * qy - qz * qw) * v
+    out[0] += 2.0 * (qx * qz + qy * qw) * w
+    out[1] = 2.0 * (qx * qy + qz * qw) * u + (1.0 - 2.0 * (qx * qx + qz * qz)) * v
+    out[1] += 2.0 * (qy * qz - qx * qw) * w
+    out[2] = 2.0 * (qx * qz - qy * qw) * u + 2.0 * (qy * qz + qx * qw) * v
+    out[2] += (1.0 - 2.0 * (qx * qx + qy * qy)) * w
     # q_dot = T_q(q) omega (Fossen 2011 eq. 2.78)
     out[3] = 0.5 * (-qx * p - qy * q - qz * r)
     out[4] = 0.5 * (qw * p - qz * q + qy * r)
     out[5] = 0.5 * (qz * p + qw * q - qx * r)
     out[6] = 0.5 * (-qy * p + qx * q + qw * r)
-
-    # Relative velocity nu_r = nu - [R^T v_c; 0]
-    nu = x[7:13]
-    nu_r, f = scratch[0:6], scratch[6:12]
-    nu_r[0] = u - (r00 * v_c[0] + r10 * v_c[1] + r20 * v_c[2])
-    nu_r[1] = v - (r01 * v_c[0] + r11 * v_c[1] + r21 * v_c[2])
-    nu_r[2] = w - (r02 * v_c[0] + r12 * v_c[1] + r22 * v_c[2])
-    nu_r[3], nu_r[4], nu_r[5] = p, q, r
-
-    # tau - D(nu_r) nu_r (thesis eq. 4.43)
-    for i in range(6):
-        f[i] = tau[i] - (P[_D_LIN, i] + P[_D_QUAD, i] * abs(nu_r[i])) * nu_r[i]
-    # - g(eta) with k_b = R^T e_z, f_g = W k_b, f_b = -B k_b (thesis eq. 4.46-4.47)
-    W, B = P[_SCALARS, 0], P[_SCALARS, 1]
-    fg0, fg1, fg2 = W * r20, W * r21, W * r22
-    fb0, fb1, fb2 = -B * r20, -B * r21, -B * r22
-    gx, gy, gz = P[_CENTRES, 0], P[_CENTRES, 1], P[_CENTRES, 2]
-    bx, by, bz = P[_CENTRES, 3], P[_CENTRES, 4], P[_CENTRES, 5]
-    f[0] += fg0 + fb0
-    f[1] += fg1 + fb1
-    f[2] += fg2 + fb2
-    f[3] += (gy * fg2 - gz * fg1) + (by * fb2 - bz * fb1)
-    f[4] += (gz * fg0 - gx * fg2) + (bz * fb0 - bx * fb2)
-    f[5] += (gx * fg1 - gy * fg0) + (bx * fb1 - by * fb0)
-    # - C_RB(nu) nu - C_A(nu_r) nu_r (full fidelity only)
-    if P[_SCALARS, 2] != 0.0:
-        _subtract_coriolis(P, _M_RB, nu, f)
-        _subtract_coriolis(P, _M_A, nu_r, f)
-    # nu_dot = M^-1 (tau - C - D - g)
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += P[_M_INV + i, j] * f[j]
-        out[7 + i] = acc
+    _body_forces(x, tau, v_c, P, F)
+    _acceleration(P, F, out[7:13])
 
 
 @numba.njit(cache=True)
@@ -150,8 +175,21 @@ def state_derivative_compiled(
 ) -> np.ndarray:
     """x_dot for packed parameters P: the compiled twin of `dynamics.state_derivative`."""
     out = np.empty(STATE_SIZE)
-    _derivative(x, tau, v_current_ned, P, out, np.empty(12))
+    _derivative(x, tau, v_current_ned, P, out, np.empty((_FORCE_ROWS, 6)))
     return out
+
+
+@numba.njit(cache=True)
+def force_terms_compiled(
+    x: np.ndarray, tau: np.ndarray, P: np.ndarray, v_current_ned: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(F, nu_dot): the rows of `dynamics.force_terms` (4, 6) and M^-1 times their sum,
+    for a state snapshot at the cost of one compiled call."""
+    F = np.empty((_FORCE_ROWS, 6))
+    nu_dot = np.empty(6)
+    _body_forces(x, tau, v_current_ned, P, F)
+    _acceleration(P, F, nu_dot)
+    return F[:4], nu_dot
 
 
 _STATE_BOUND = 1e6  # |component| beyond this counts as divergence (a UUV at 1 km/s is a bug)
@@ -174,9 +212,9 @@ def rk4_steps(
     component or -1, its value, unwrapped yaw); on divergence x keeps the last good state
     and the steps taken include the bad one.
     """
-    work = np.empty((7, STATE_SIZE))
+    work = np.empty((6, STATE_SIZE))
     k1, k2, k3, k4, xs, xn = work[_K1], work[_K2], work[_K3], work[_K4], work[_XS], work[_XN]
-    s = work[_SCRATCH]
+    s = np.empty((_FORCE_ROWS, 6))
     half, sixth = 0.5 * h, h / 6.0
     for step in range(n_steps):
         _derivative(x, tau, v_c, P, k1, s)

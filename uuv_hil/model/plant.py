@@ -15,13 +15,12 @@ import numpy as np
 
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.model.actuators import ThrusterBank
-from uuv_hil.model.compiled import pack_params, rk4_steps
+from uuv_hil.model.compiled import force_terms_compiled, pack_params, rk4_steps
 from uuv_hil.model.current import CurrentModel, OceanCurrent
-from uuv_hil.model.dynamics import STATE_SIZE, ForceTerms, force_terms, model_params
+from uuv_hil.model.dynamics import STATE_SIZE, ForceTerms, model_params
 from uuv_hil.model.kinematics import (
     euler_from_quaternion,
     quaternion_from_euler,
-    rotation_from_quaternion,
 )
 
 STATE_COMPONENTS = ("x", "y", "z", "q0", "q1", "q2", "q3", "u", "v", "w", "p", "q", "r")
@@ -139,24 +138,23 @@ class Plant:
             raise DivergenceError(self.time_s, STATE_COMPONENTS[bad], value)
 
     def state(self) -> VehicleState:
-        """The current snapshot, with the force terms and acceleration at this instant."""
-        q = self.x[3:7].copy()
-        nu = self.x[7:13].copy()
-        tau = self._tau()
-        v_c = self.current.velocity_ned
-        R = rotation_from_quaternion(q)
-        terms = force_terms(R, nu, tau, self.params, v_c)
-        nu_dot = self.params.M_inv @ terms.total()
-        euler = euler_from_quaternion(q)
-        eta = np.concatenate([self.x[0:3], euler[:2], [self._yaw]])
+        """The current snapshot, with the force terms and acceleration at this instant.
+
+        One compiled call (`compiled.force_terms_compiled`, held to `dynamics.force_terms`
+        by the tests): the snapshot is taken every control tick, on lockstep's critical path.
+        """
+        x = self.x
+        v_c = np.array(self.current.velocity_ned, dtype=float)
+        F, nu_dot = force_terms_compiled(x, self._tau(), self._packed_params, v_c)
+        phi, theta, _ = euler_from_quaternion(x[3:7])
         return VehicleState(
             time_s=self.time_s,
-            eta=eta,
-            nu=nu,
+            eta=np.array([x[0], x[1], x[2], phi, theta, self._yaw]),
+            nu=x[7:13].copy(),
             nu_dot=nu_dot,
-            quaternion=q,
+            quaternion=x[3:7].copy(),
             thrust_commanded_n=self.thrusters.commanded_n.copy(),
             thrust_actual_n=self.thrusters.actual_n.copy(),
-            forces=terms,
-            current_ned_m_s=np.array(v_c),
+            forces=ForceTerms(*F),
+            current_ned_m_s=v_c,
         )
