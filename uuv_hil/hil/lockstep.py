@@ -125,12 +125,16 @@ class LockstepSession:
         options: LockstepOptions = LockstepOptions(),
         log: MavlinkLog | None = None,
         clock: Callable[[], float] = time.monotonic,
+        idle: Callable[[], None] | None = None,
     ) -> None:
+        """idle: called once a tick's frames are sent, while the controller works out its
+        answer (the caller's logging goes there, off the lockstep's critical path)."""
         self.link = link
         self.vehicle = vehicle
         self.options = options
         self.log = log
         self.clock = clock
+        self.idle = idle
         self.armed = False
         self.custom_mode = MODE_MANUAL
         self.stale_answers = 0
@@ -189,8 +193,10 @@ class LockstepSession:
         frames = [msg.pack(self._encoder) for msg in messages]
         tick_datagram = b"".join(frames)  # one datagram: a tick arrives whole or not at all
         self.link.send(tick_datagram)
-        for frame in frames:  # logged while the controller works out its answer
+        for frame in frames:
             self._log("from_vehicle", frame)
+        if self.idle is not None:
+            self.idle()
         deadline = self.clock() + self.options.timeout_s
         sent = 1
         while True:

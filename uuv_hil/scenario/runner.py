@@ -9,6 +9,7 @@ controller over a link. The summary returned is the stable JSON document in the 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import replace
 from typing import Any, Protocol
@@ -23,7 +24,7 @@ from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, wrap_a
 from uuv_hil.hil.links import InProcessLink, Link
 from uuv_hil.hil.lockstep import LockstepOptions, LockstepSession
 from uuv_hil.model.plant import Plant, VehicleState
-from uuv_hil.recording.tee import RunSink
+from uuv_hil.recording.tee import DeferredSink, RunSink
 from uuv_hil.scenario.config import Check, Scenario
 
 
@@ -56,13 +57,17 @@ class Commander(Protocol):
 
 
 class DirectCommander:
-    """Transport `direct`: the control law called in-process, no MAVLink."""
+    """Transport `direct`: the control law called in-process, no MAVLink; `idle` (the
+    queued logging) runs after each demand."""
 
-    def __init__(self, law: ControlLaw) -> None:
+    def __init__(self, law: ControlLaw, idle: Callable[[], None]) -> None:
         self.law = law
+        self.idle = idle
 
     def command(self, tick: int, state: VehicleState) -> Demand:
-        return self.law.demand(state.time_s, state.eta, state.nu)
+        demand = self.law.demand(state.time_s, state.eta, state.nu)
+        self.idle()
+        return demand
 
 
 class LockstepCommander(AbstractContextManager["LockstepCommander"]):
@@ -99,15 +104,22 @@ def build_commander(
     scenario: Scenario,
     link: Link | None,
     options: LockstepOptions,
-    recorder: RunSink | None,
+    log: DeferredSink | None,
 ) -> AbstractContextManager[Commander]:
     """The scenario's transport; for lockstep over `link`, or to the scenario's own law
-    in-process (an in-memory pipe) when link is None."""
+    in-process (an in-memory pipe) when link is None. The queued log is written while the
+    controller works (lockstep: once the tick is sent)."""
+    idle = log.drain if log is not None else _nothing
     if scenario.transport == "direct":
-        return nullcontext(DirectCommander(build_law(scenario)))
+        return nullcontext(DirectCommander(build_law(scenario), idle))
     link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
     options = replace(options, faults=scenario.faults)
-    return LockstepCommander(scenario, LockstepSession(link, scenario.vehicle, options, recorder))
+    session = LockstepSession(link, scenario.vehicle, options, log, idle=idle)
+    return LockstepCommander(scenario, session)
+
+
+def _nothing() -> None:
+    """Nothing queued to write (a run without a log)."""
 
 
 def run_scenario(
@@ -127,21 +139,30 @@ def run_scenario(
     trace = Trace()
     first: Demand | None = None
     options = lockstep or LockstepOptions()
-    with build_commander(scenario, link, options, recorder) as commander:
-        for tick in range(ticks):
-            state = plant.state()
-            demand = commander.command(tick, state)
-            if first is None:
-                first = demand
-            apply_demand(plant, demand)
-            trace.add(state, demand)
-            if recorder is not None:
-                record_tick(recorder, plant, state, demand)
-            plant.advance(scenario.control_period_s)
-    final = plant.state()
-    trace.add(final, None)
-    if recorder is not None:
-        recorder.state(final, _pwm(plant, final))
+    log = None if recorder is None else DeferredSink(recorder)
+    try:
+        with build_commander(scenario, link, options, log) as commander:
+            for tick in range(ticks):
+                state = plant.state()
+                if log is not None:
+                    log.state(state)
+                demand = commander.command(tick, state)
+                if first is None:
+                    first = demand
+                apply_demand(plant, demand)
+                trace.add(state, demand)
+                if log is not None and demand.reference_eta is not None:
+                    log.controller(
+                        state.time_s, demand.reference_eta, demand.error_eta, demand.wrench
+                    )
+                plant.advance(scenario.control_period_s)
+        final = plant.state()
+        trace.add(final, None)
+        if log is not None:
+            log.state(final)
+    finally:
+        if log is not None:
+            log.drain()  # also when the run failed: the log keeps every tick it had
     return summarise(scenario, final, first, trace)
 
 
@@ -150,16 +171,6 @@ def apply_demand(plant: Plant, demand: Demand) -> None:
         plant.command_wrench(demand.wrench)
     else:
         plant.command_thrust(demand.thrust_n)
-
-
-def _pwm(plant: Plant, state: VehicleState) -> np.ndarray:
-    return plant.vehicle.thrust_curve.pwm(state.thrust_commanded_n)
-
-
-def record_tick(recorder: RunSink, plant: Plant, state: VehicleState, demand: Demand) -> None:
-    recorder.state(state, _pwm(plant, state))
-    if demand.reference_eta is not None:
-        recorder.controller(state.time_s, demand.reference_eta, demand.error_eta, demand.wrench)
 
 
 class Trace:
