@@ -7,7 +7,9 @@ viewer first turn samples into these arrays and then share one sender.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ import numpy as np
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.recording import schemas
+from uuv_hil.recording.channel_reader import iter_decoded
 from uuv_hil.recording.logfile import open_log
 
 # foxglove.Log levels and Recorder.event level names -> Rerun TextLog levels.
@@ -68,15 +71,22 @@ class RunSeries:
     event_text: list[str] = field(default_factory=list)
 
 
-def _rows(values: list, width: int) -> np.ndarray:
-    """len(values) x width array, also when there are no values."""
-    return np.array(values, dtype=float).reshape(len(values), width)
+def _rows(values: Sequence[Sequence[float]], width: int) -> np.ndarray:
+    """len(values) x width array, also when there are no values; ValueError if one differs.
+
+    Flattened through fromiter: numpy converts protobuf repeated fields one by one otherwise,
+    and that was a fifth of a replay.
+    """
+    if any(len(v) != width for v in values):
+        raise ValueError(f"expected {len(values)} rows of {width} values")
+    flat = np.fromiter(chain.from_iterable(values), dtype=float, count=len(values) * width)
+    return flat.reshape(len(values), width)
 
 
 def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
     """The columns, thruster geometry and scenario name of a finalised log."""
     states, thrusters, controller, events = [], [], [], []
-    with open_log(path) as reader:
+    with open_log(path) as reader, path.open("rb") as stream:
         summary = reader.get_summary()
         assert summary is not None  # open_log checked
         meta = {c.topic: c.metadata for c in summary.channels.values()}
@@ -87,10 +97,8 @@ def read_series(path: Path) -> tuple[RunSeries, Thrusters, str]:
             schemas.TOPIC_CONTROLLER: controller,
             schemas.TOPIC_EVENTS: events,
         }
-        for _, channel, message, proto in reader.iter_decoded_messages(
-            topics=list(by_topic), log_time_order=False
-        ):
-            by_topic[channel.topic].append((message.log_time, proto))
+        for channel, log_time, proto in iter_decoded(reader, stream, by_topic):
+            by_topic[channel.topic].append((log_time, proto))
     n = len(thrusters[0][1].actual_n) if thrusters else 0
     series = RunSeries(
         t=np.array([m.time_s for _, m in states]),
