@@ -30,6 +30,7 @@ from uuv_hil.model.kinematics import rotation_from_quaternion
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.faults import FaultyLink, LinkFaults
+from uuv_hil.transport.packer import FramePacker
 
 Message = mavlink.MAVLink_message
 SYSID, COMPID = 1, 1
@@ -72,43 +73,69 @@ def _int16(value: float) -> int:
     return min(max(round(value), -32768), 32767)  # plain ints: np.clip costs ~5 us a call
 
 
-def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
-    """What the controller sees of one tick: position and velocity, then attitude and rates.
-
-    LOCAL_POSITION_NED carries x, y, z and the NED velocity as float32; HIL_STATE_QUATERNION
-    the quaternion and body rates (float32) and a coarser position (lat/lon 1e-7 deg, alt mm)
-    for controllers that read only it. It is the tick's last frame: the one to answer.
+def tick_fields(state: VehicleState, time_usec: int) -> tuple[tuple, tuple]:
+    """What the controller sees of one tick, as the payloads of its two frames in wire order:
+    LOCAL_POSITION_NED (x, y, z and the NED velocity, float32), then HIL_STATE_QUATERNION
+    (the quaternion and body rates, float32, and a coarser position, lat/lon 1e-7 deg and
+    alt mm, for controllers that read only it). The second is the tick's last frame: the
+    one to answer.
     """
-    q = state.quaternion
     v_ned = _velocity_ned(state).tolist()
+    x, y, z = state.eta[:3].tolist()
     lat0, lon0 = HOME_LAT_LON_DEG
-    lat = lat0 + math.degrees(state.eta[0] / EARTH_RADIUS_M)
-    lon = lon0 + math.degrees(state.eta[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+    lat = lat0 + math.degrees(x / EARTH_RADIUS_M)
+    lon = lon0 + math.degrees(y / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
     accel_mg = (state.nu_dot[:3] * _MG_PER_M_S2).tolist()
-    rates = state.nu[3:].tolist()
+    local_position = (time_usec // 1000, x, y, z, *v_ned)
+    hil_state = (
+        time_usec,
+        *state.quaternion.tolist(),
+        *state.nu[3:].tolist(),  # rollspeed, pitchspeed, yawspeed
+        round(lat * 1e7),
+        round(lon * 1e7),
+        round(-z * 1000),
+        *(_int16(v * 100) for v in v_ned),
+        0,  # ind_airspeed
+        0,  # true_airspeed
+        *(_int16(a) for a in accel_mg),
+    )
+    return local_position, hil_state
+
+
+def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
+    """The tick's two frames as pymavlink messages (see `tick_fields`)."""
+    local_position, hil_state = tick_fields(state, time_usec)
     return [
-        mavlink.MAVLink_local_position_ned_message(
-            time_usec // 1000, *state.eta[:3].tolist(), *v_ned
-        ),
-        mavlink.MAVLink_hil_state_quaternion_message(
-            time_usec=time_usec,
-            attitude_quaternion=q.tolist(),
-            rollspeed=rates[0],
-            pitchspeed=rates[1],
-            yawspeed=rates[2],
-            lat=round(lat * 1e7),
-            lon=round(lon * 1e7),
-            alt=round(-state.eta[2] * 1000),
-            vx=_int16(v_ned[0] * 100),
-            vy=_int16(v_ned[1] * 100),
-            vz=_int16(v_ned[2] * 100),
-            ind_airspeed=0,
-            true_airspeed=0,
-            xacc=_int16(accel_mg[0]),
-            yacc=_int16(accel_mg[1]),
-            zacc=_int16(accel_mg[2]),
-        ),
+        mavlink.MAVLink_local_position_ned_message(*local_position),
+        mavlink.MAVLink_hil_state_quaternion_message(hil_state[0], hil_state[1:5], *hil_state[5:]),
     ]
+
+
+class TickPacker:
+    """The tick's two frames from one sender: `FramePacker`s when unsigned (about 5x faster
+    than packing pymavlink messages), pymavlink (which signs) when the link is signed."""
+
+    def __init__(self, encoder: mavlink.MAVLink) -> None:
+        self.encoder = encoder
+        self._packers = None
+        if not encoder.signing.sign_outgoing:
+            self._packers = (
+                FramePacker(mavlink.MAVLink_local_position_ned_message, encoder),
+                FramePacker(mavlink.MAVLink_hil_state_quaternion_message, encoder),
+            )
+
+    def pack(self, state: VehicleState, time_usec: int) -> list[bytes]:
+        if self._packers is None:
+            return [pack(msg, self.encoder) for msg in state_messages(state, time_usec)]
+        local_position, hil_state = tick_fields(state, time_usec)
+        return [self._packers[0].pack(*local_position), self._packers[1].pack(*hil_state)]
+
+
+def pack(msg: Message, encoder: mavlink.MAVLink) -> bytes:
+    """msg as a frame from encoder's sender, advancing its sequence number as `send` does."""
+    frame = msg.pack(encoder)
+    encoder.seq = (encoder.seq + 1) % 256
+    return frame
 
 
 def _velocity_ned(state: VehicleState) -> np.ndarray:
@@ -149,6 +176,7 @@ class LockstepSession:
         self._signing = None if options.signing_key is None else new_signing(options.signing_key)
         if self._signing is not None:
             sign(self._encoder, self._signing)
+        self._tick_packer = TickPacker(self._encoder)
         self.refused_frames = 0
         self._last_refusal = ""
         self._refusals = RefusalReporter(log, "uuv-hil run")
@@ -186,11 +214,11 @@ class LockstepSession:
     def exchange(self, tick: int, state: VehicleState, time_usec: int) -> Demand:
         """Send tick `tick`'s state and return the controller's answer for it."""
         self.time_s = state.time_s
-        messages = state_messages(state, time_usec)
+        frames = []
         if state.time_s >= self._next_heartbeat_s:
-            messages.insert(0, self._heartbeat())
+            frames.append(pack(self._heartbeat(), self._encoder))
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
-        frames = [msg.pack(self._encoder) for msg in messages]
+        frames += self._tick_packer.pack(state, time_usec)
         tick_datagram = b"".join(frames)  # one datagram: a tick arrives whole or not at all
         self.link.send(tick_datagram)
         for frame in frames:
@@ -316,7 +344,7 @@ class LockstepSession:
         return mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, *sender)
 
     def _send(self, msg: Message) -> None:
-        frame = msg.pack(self._encoder)
+        frame = pack(msg, self._encoder)
         self._log("from_vehicle", frame)
         self.link.send(frame)
 

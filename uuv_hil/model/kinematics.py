@@ -26,9 +26,14 @@ def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
     )
 
 
+def _floats(v: np.ndarray | list[float]) -> list[float]:
+    """Plain floats: arithmetic on numpy scalars costs ten times as much."""
+    return v.tolist() if isinstance(v, np.ndarray) else list(v)
+
+
 def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     """R_b^n(q) (Fossen 2011 eq. 2.72)."""
-    w, x, y, z = q
+    w, x, y, z = _floats(q)
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -40,7 +45,7 @@ def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
 
 def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
     """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (Fossen 2011 eq. 2.86)."""
-    w, x, y, z = q
+    w, x, y, z = _floats(q)
     phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z))))
     psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

@@ -1,0 +1,77 @@
+"""The lockstep tick's fast frames are byte for byte what pymavlink packs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, sign
+from firmware_stub.vehicle import load_vehicle
+from tests.conftest import VEHICLES
+from uuv_hil.hil.links import frame_parser
+from uuv_hil.hil.lockstep import TickPacker, pack, state_messages
+from uuv_hil.model.plant import Plant
+from uuv_hil.transport.packer import FramePacker
+
+
+def _random_states(n: int) -> list:
+    """Snapshots of a tumbling, drifting thesis vehicle (seeded), zeros included."""
+    rng = np.random.default_rng(3)
+    plant = Plant(load_vehicle(VEHICLES / "thesis_uuv.toml"), dt_s=1e-3)
+    states = [plant.state()]  # at rest: all-zero fields, trailing zeros trimmed
+    for _ in range(n):
+        plant.x[:3] = rng.normal(0.0, 50.0, 3)
+        q = rng.normal(size=4)
+        plant.x[3:7] = q / np.linalg.norm(q)
+        plant.x[7:13] = rng.normal(0.0, [2, 2, 2, 3, 3, 3])
+        plant.command_thrust(rng.uniform(-40, 40, 4))
+        states.append(plant.state())
+    return states
+
+
+def test_tick_frames_are_pymavlinks_bytes_with_advancing_sequence() -> None:
+    fast, reference = mavlink.MAVLink(None, 1, 1), mavlink.MAVLink(None, 1, 1)
+    packer = TickPacker(fast)
+    for i, state in enumerate(_random_states(300)):
+        time_usec = 20_000 * i + 7
+        expected = [pack(m, reference) for m in state_messages(state, time_usec)]
+        assert packer.pack(state, time_usec) == expected
+    assert fast.seq == reference.seq == (2 * 301) % 256
+
+
+@pytest.mark.parametrize(
+    "message",
+    [
+        mavlink.MAVLink_local_position_ned_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        mavlink.MAVLink_local_position_ned_message(2**32 - 1, -1e30, 3.5, 0.0, 0.0, 0.0, 0.0),
+        mavlink.MAVLink_hil_actuator_controls_message(2**63, [0.5] + [0.0] * 15, 128, 1),
+    ],
+)
+def test_frame_packer_matches_pymavlink_and_parses(message) -> None:
+    fast, reference = mavlink.MAVLink(None, 7, 191), mavlink.MAVLink(None, 7, 191)
+    fast.seq = reference.seq = 255  # wraps to 0
+    values = message.unpacker.unpack(message.unpacker.pack(*_wire_values(message)))
+    frame = FramePacker(type(message), fast).pack(*values)
+    assert frame == pack(message, reference) and fast.seq == 0
+    (parsed,) = frame_parser().parse_buffer(frame)
+    assert parsed.get_type() == message.get_type()
+
+
+def _wire_values(message) -> list:
+    values = []
+    for name in message.ordered_fieldnames:
+        value = getattr(message, name)
+        values += value if isinstance(value, list) else [value]
+    return values
+
+
+def test_signed_links_pack_through_pymavlink() -> None:
+    encoder = mavlink.MAVLink(None, 1, 1)
+    sign(encoder, new_signing(SigningKey(Path("test.key"), key_from_passphrase("test"))))
+    with pytest.raises(ValueError, match="unsigned"):
+        FramePacker(mavlink.MAVLink_local_position_ned_message, encoder)
+    frames = TickPacker(encoder).pack(_random_states(1)[1], 20_000)
+    assert all(f[2] & mavlink.MAVLINK_IFLAG_SIGNED for f in frames)
