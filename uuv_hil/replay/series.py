@@ -74,8 +74,8 @@ class RunSeries:
 def _rows(values: Sequence[Sequence[float]], width: int) -> np.ndarray:
     """len(values) x width array, also when there are no values; ValueError if one differs.
 
-    Flattened through fromiter: numpy converts protobuf repeated fields one by one otherwise,
-    and that was a fifth of a replay.
+    Flattened through fromiter: np.array takes each protobuf repeated field as a generic
+    sequence, three times slower, and the replay converts five columns of 30 000 rows.
     """
     if any(len(v) != width for v in values):
         raise ValueError(f"expected {len(values)} rows of {width} values")
