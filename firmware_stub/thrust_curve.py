@@ -28,11 +28,29 @@ class ThrustCurve:
     pwm_neutral: float = 1500.0
     pwm_half_range: float = 400.0
     poly_coeffs: tuple[float, ...] = ()
-    _table: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+    # Knots (thrust, pwm) of the inverse map, both sides of neutral in one increasing table.
+    _inverse: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        pwm = np.linspace(self.pwm_min, self.pwm_max, 1601)
-        object.__setattr__(self, "_table", (pwm, self.thrust(pwm)))
+        object.__setattr__(self, "_inverse", self._inverse_knots())
+
+    def _inverse_knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tabulate `thrust` once and invert it, so `pwm` is a single interpolation.
+
+        A fitted polynomial may bend back near full demand: each side inverts its monotone
+        envelope. The reverse side (thrust < 0) comes first; between its last knot and the
+        forward side's first, two knots at zero thrust hold each side's PWM at the
+        deadband edge, so small forces on either side map to just outside the deadband.
+        """
+        pwm_grid = np.linspace(self.pwm_min, self.pwm_max, 1601)
+        f_grid = self.thrust(pwm_grid)
+        above = pwm_grid > self.pwm_neutral + self.deadband_us
+        below = pwm_grid < self.pwm_neutral - self.deadband_us
+        fwd_f, fwd_pwm = np.maximum.accumulate(f_grid[above]), pwm_grid[above]
+        rev_f, rev_pwm = np.minimum.accumulate(f_grid[below][::-1])[::-1], pwm_grid[below]
+        thrust_knots = np.concatenate([rev_f, [0.0, 0.0], fwd_f])
+        pwm_knots = np.concatenate([rev_pwm, [rev_pwm[-1], fwd_pwm[0]], fwd_pwm])
+        return thrust_knots, pwm_knots
 
     @property
     def pwm_min(self) -> float:
@@ -69,11 +87,6 @@ class ThrustCurve:
         Zero thrust maps to neutral; a small non-zero thrust maps to just outside the deadband.
         """
         thrust_n = np.asarray(thrust_n, dtype=float)
-        pwm_grid, f_grid = self._table
-        above = pwm_grid > self.pwm_neutral + self.deadband_us
-        below = pwm_grid < self.pwm_neutral - self.deadband_us
-        # A fitted polynomial may bend back near full demand; invert its monotone envelope.
-        fwd = np.interp(thrust_n, np.maximum.accumulate(f_grid[above]), pwm_grid[above])
-        rev_f = np.minimum.accumulate(f_grid[below][::-1])[::-1]
-        rev = np.interp(thrust_n, rev_f, pwm_grid[below])
-        return np.where(thrust_n > 0.0, fwd, np.where(thrust_n < 0.0, rev, self.pwm_neutral))
+        pwm = np.interp(thrust_n, *self._inverse)
+        # Exactly zero (and NaN, which compares false) is neutral.
+        return np.where(np.abs(thrust_n) > 0.0, pwm, self.pwm_neutral)
