@@ -7,11 +7,16 @@ by message without a MAVLink parser.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import struct
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _STX_V1, _STX_V2 = 0xFE, 0xFD
+# After the start byte: length, seq, sysid, compid, msgid (v1); length, incompat_flags,
+# compat_flags, seq, sysid, compid, msgid as 16 + 8 bits (v2).
+_HEADER_V1 = struct.Struct("<5B")
+_HEADER_V2 = struct.Struct("<6BHB")
 _CRC_LEN, _SIGNATURE_LEN, _INCOMPAT_SIGNED = 2, 13, 0x01
 MSGID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
 
@@ -19,9 +24,11 @@ MSGID_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
 SEVERITY_LEVEL = ("fatal", "fatal", "fatal", "error", "warning", "info", "info", "debug")
 
 
-@dataclass(frozen=True)
-class FrameHeader:
-    """One MAVLink frame: its bytes and the header fields the log indexes."""
+class FrameHeader(NamedTuple):
+    """One MAVLink frame: its bytes and the header fields the log indexes.
+
+    A NamedTuple: the Recorder makes one per logged frame, and it is the cheapest to build.
+    """
 
     raw: bytes
     version: int  # 1 or 2; 0 for bytes that are not a whole frame
@@ -67,11 +74,13 @@ def _frame_at(data: bytes, i: int) -> FrameHeader | None:
     """The frame starting at data[i], or None if no complete frame starts there."""
     stx = data[i]
     if stx == _STX_V1 and i + 6 <= len(data):
-        length, seq, sysid, compid, msgid = data[i + 1 : i + 6]
+        length, seq, sysid, compid, msgid = _HEADER_V1.unpack_from(data, i + 1)
         header_len, version = 6, 1
     elif stx == _STX_V2 and i + 10 <= len(data):
-        length, incompat, _compat, seq, sysid, compid = data[i + 1 : i + 7]
-        msgid = int.from_bytes(data[i + 7 : i + 10], "little")
+        length, incompat, _compat, seq, sysid, compid, msgid_low, msgid_high = (
+            _HEADER_V2.unpack_from(data, i + 1)
+        )
+        msgid = msgid_low | msgid_high << 16
         header_len, version = 10, 2
     else:
         return None

@@ -32,13 +32,13 @@ from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from google.protobuf.message import Message
 from mcap.well_known import MessageEncoding
 from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.recording import schemas
 from uuv_hil.recording.mavlink_frames import MSGID_STATUSTEXT, split_frames, statustext
+from uuv_hil.recording.mcap_writer import ChunkedWriter
 
 CHUNK_SIZE_BYTES = 128 * 1024  # uncompressed; Rerun and Foxglove read 64-256 KiB chunks well
 FLUSH_INTERVAL_S = 0.5  # wall time between chunk closes (the spec asks for <= 1 s)
@@ -95,20 +95,11 @@ def default_log_path(scenario_name: str, logs_dir: Path = Path("logs")) -> Path:
     return path
 
 
-def open_writer(stream: IO[bytes]) -> McapWriter:
+def open_writer(stream: IO[bytes]) -> ChunkedWriter:
     """An MCAP writer with this project's chunking, compression and indexes, started."""
-    writer = McapWriter(stream, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.ZSTD)
+    writer = ChunkedWriter(stream, chunk_size=CHUNK_SIZE_BYTES, compression=CompressionType.ZSTD)
     writer.start(profile="", library=f"uuv-hil/{package_version()}")
     return writer
-
-
-def close_chunk(writer: McapWriter) -> None:
-    """Write the open chunk now (the mcap library only does so when it fills up)."""
-    writer._Writer__finalize_chunk()  # type: ignore[attr-defined]
-
-
-def _xyzw(q_wxyz: np.ndarray) -> tuple[float, float, float, float]:
-    return float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0])
 
 
 class Recorder:
@@ -139,22 +130,19 @@ class Recorder:
         self._lock = threading.RLock()
         self._closed = False
         self._chunk_start_ns: int | None = None
-        self._sequence: dict[int, int] = {}
         self.message_count = 0
         self._channels = {
             topic: self._register(topic, message_type, self._channel_metadata(topic))
             for topic, message_type in _TOPIC_TYPES.items()
         }
+        self._sequence = dict.fromkeys(self._channels.values(), 0)
         self._write_run_metadata(scenario_name, metadata, attachments)
-        self._write(
-            schemas.TOPIC_TF,
-            0.0,
-            FrameTransform(
-                parent_frame_id=schemas.FRAME_WORLD_ENU,
-                child_frame_id=schemas.FRAME_WORLD,
-                rotation=dict(zip("xyzw", _ENU_FROM_NED_XYZW, strict=True)),
-            ),
+        static_tf = FrameTransform(
+            parent_frame_id=schemas.FRAME_WORLD_ENU,
+            child_frame_id=schemas.FRAME_WORLD,
+            rotation=dict(zip("xyzw", _ENU_FROM_NED_XYZW, strict=True)),
         )
+        self._write(0.0, [self._record(schemas.TOPIC_TF, static_tf)])
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_periodically, daemon=True)
         self._flusher.start()
@@ -214,9 +202,17 @@ class Recorder:
         if configs:
             self._writer.add_metadata("configs", configs)
 
-    def _write(self, topic: str, time_s: float, message: Message) -> None:
+    def _record(self, topic: str, message: Message) -> tuple[int, bytes]:
+        """(channel id, serialised message): what `_write` takes."""
+        return self._channels[topic], message.SerializeToString()
+
+    def _write(self, time_s: float, records: Sequence[tuple[int, bytes]]) -> None:
+        """Append records, in order, all at the log time of time_s.
+
+        One lock and one signal guard for the lot: records logged together (a state's four
+        topics) are never split by a chunk close, and a signal waits for the last of them.
+        """
         log_ns = schemas.log_time_ns(time_s)
-        channel = self._channels[topic]
         with self._lock, _GUARD:
             if self._closed:
                 raise RuntimeError(f"{self.path}: recorder is closed")
@@ -225,19 +221,21 @@ class Recorder:
             elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
                 self._flush()
                 self._chunk_start_ns = log_ns
-            sequence = self._sequence.get(channel, 0)
-            self._sequence[channel] = sequence + 1
-            self._writer.add_message(
-                channel_id=channel,
-                log_time=log_ns,
-                data=message.SerializeToString(),
-                publish_time=time.time_ns(),
-                sequence=sequence,
-            )
-            self.message_count += 1
+            sequences, add_message = self._sequence, self._writer.add_message
+            for channel, data in records:
+                sequence = sequences[channel]
+                sequences[channel] = sequence + 1
+                add_message(
+                    channel_id=channel,
+                    log_time=log_ns,
+                    data=data,
+                    publish_time=time.time_ns(),
+                    sequence=sequence,
+                )
+            self.message_count += len(records)
 
     def _flush(self) -> None:
-        close_chunk(self._writer)
+        self._writer.close_chunk()
         self._file.flush()
         self._chunk_start_ns = None
 
@@ -254,70 +252,30 @@ class Recorder:
         pwm_us: the PWM the vehicle was commanded with (MAVLink servo outputs), if any;
         otherwise the commanded PWM is the thrust curve's inverse of the commanded force.
         """
-        t = state.time_s
-        forces = state.forces
+        tf, pose = _frame_messages(state)
         self._write(
-            schemas.TOPIC_STATE,
-            t,
-            schemas.VehicleStateMsg(
-                time_s=t,
-                eta=state.eta.tolist(),
-                nu=state.nu.tolist(),
-                nu_dot=state.nu_dot.tolist(),
-                quaternion=state.quaternion.tolist(),
-                depth_m=state.depth_m,
-                forces={
-                    "thrust": forces.thrust.tolist(),
-                    "damping": forces.damping.tolist(),
-                    "restoring": forces.restoring.tolist(),
-                    "coriolis": forces.coriolis.tolist(),
-                },
-                current_ned_m_s=state.current_ned_m_s.tolist(),
-            ),
+            state.time_s,
+            [
+                self._record(schemas.TOPIC_STATE, _state_message(state)),
+                self._record(schemas.TOPIC_TF, tf),
+                self._record(schemas.TOPIC_POSE, pose),
+                self._record(schemas.TOPIC_THRUSTERS, self._thruster_outputs(state, pwm_us)),
+            ],
         )
-        stamp = _timestamp(t)
-        position = dict(zip("xyz", state.eta[:3].tolist(), strict=True))
-        rotation = dict(zip("xyzw", _xyzw(state.quaternion), strict=True))
-        self._write(
-            schemas.TOPIC_TF,
-            t,
-            FrameTransform(
-                timestamp=stamp,
-                parent_frame_id=schemas.FRAME_WORLD,
-                child_frame_id=schemas.FRAME_BODY,
-                translation=position,
-                rotation=rotation,
-            ),
-        )
-        self._write(
-            schemas.TOPIC_POSE,
-            t,
-            PoseInFrame(
-                timestamp=stamp,
-                frame_id=schemas.FRAME_WORLD,
-                pose={"position": position, "orientation": rotation},
-            ),
-        )
-        self._write(schemas.TOPIC_THRUSTERS, t, self._thruster_outputs(state, pwm_us))
 
     def _thruster_outputs(self, state: VehicleState, pwm_us: np.ndarray | None) -> Message:
-        message = schemas.ThrusterOutputsMsg(
-            time_s=state.time_s,
-            commanded_n=state.thrust_commanded_n.tolist(),
-            actual_n=state.thrust_actual_n.tolist(),
-        )
+        """/vehicle/thrusters. The commanded PWM is the caller's when given (it has usually
+        computed it already), so the thrust curve is inverted only for the actual forces."""
+        message = schemas.ThrusterOutputsMsg(time_s=state.time_s)
+        message.commanded_n.extend(state.thrust_commanded_n.tolist())
+        message.actual_n.extend(state.thrust_actual_n.tolist())
+        if self._vehicle is not None:
+            curve = self._vehicle.thrust_curve
+            message.pwm_actual_us.extend(curve.pwm(state.thrust_actual_n).tolist())
+            if pwm_us is None:
+                pwm_us = curve.pwm(state.thrust_commanded_n)
         if pwm_us is not None:
             message.pwm_commanded_us.extend(np.asarray(pwm_us, dtype=float).tolist())
-        if self._vehicle is None:
-            return message
-        # One inverse-curve call for both vectors: it is the costliest part of a state.
-        n = state.thrust_actual_n.size
-        pwm = self._vehicle.thrust_curve.pwm(
-            np.concatenate([state.thrust_actual_n, state.thrust_commanded_n])
-        ).tolist()
-        message.pwm_actual_us.extend(pwm[:n])
-        if pwm_us is None:
-            message.pwm_commanded_us.extend(pwm[n:])
         return message
 
     def controller(
@@ -328,63 +286,55 @@ class Recorder:
         wrench: Sequence[float] | np.ndarray,
     ) -> None:
         """Log the in-process controller: reference eta, error eta and demanded body wrench."""
-        self._write(
-            schemas.TOPIC_CONTROLLER,
-            time_s,
-            schemas.ControllerStateMsg(
-                time_s=time_s,
-                reference_eta=np.asarray(reference_eta, dtype=float).tolist(),
-                error_eta=np.asarray(error_eta, dtype=float).tolist(),
-                wrench=np.asarray(wrench, dtype=float).tolist(),
-            ),
-        )
+        message = schemas.ControllerStateMsg(time_s=time_s)
+        message.reference_eta.extend(np.asarray(reference_eta, dtype=float).tolist())
+        message.error_eta.extend(np.asarray(error_eta, dtype=float).tolist())
+        message.wrench.extend(np.asarray(wrench, dtype=float).tolist())
+        self._write(time_s, [self._record(schemas.TOPIC_CONTROLLER, message)])
 
     def mavlink(self, time_s: float, direction: str, raw: bytes) -> None:
         """Log the MAVLink bytes sent one way (one frame or a datagram of several).
 
-        STATUSTEXT frames are also written to /events, so callers need not log them twice.
+        STATUSTEXT frames are also written to /events (right after the frame), so callers
+        need not log them twice.
         """
         topic = schemas.TOPIC_MAVLINK.get(direction)
         if topic is None:
             raise ValueError(f"direction must be one of {sorted(schemas.TOPIC_MAVLINK)}")
+        records = []
         for frame in split_frames(raw):
-            self._write(
-                topic,
-                time_s,
-                schemas.MavlinkFrameMsg(
-                    time_s=time_s,
-                    raw=frame.raw,
-                    msgid=frame.msgid,
-                    name=frame.name,
-                    sysid=frame.sysid,
-                    compid=frame.compid,
-                    seq=frame.seq,
-                    direction=direction,
-                    mavlink_version=frame.version,
-                ),
+            message = schemas.MavlinkFrameMsg(
+                time_s=time_s,
+                raw=frame.raw,
+                msgid=frame.msgid,
+                name=frame.name,
+                sysid=frame.sysid,
+                compid=frame.compid,
+                seq=frame.seq,
+                direction=direction,
+                mavlink_version=frame.version,
             )
+            records.append(self._record(topic, message))
             if frame.version and frame.msgid == MSGID_STATUSTEXT:
                 level, text = statustext(frame)
                 source = f"STATUSTEXT {frame.sysid}/{frame.compid} {direction}"
-                self._log(time_s, level, text, source)
+                records.append(self._log_record(time_s, level, text, source))
+        if records:
+            self._write(time_s, records)
 
     def event(self, time_s: float, level: str, text: str) -> None:
         """Log a run event (scenario phase, check result, warning) to /events.
 
         level: debug, info, warning, error or fatal.
         """
-        self._log(time_s, level, text, EVENT_SOURCE)
+        self._write(time_s, [self._log_record(time_s, level, text, EVENT_SOURCE)])
 
-    def _log(self, time_s: float, level: str, text: str, source: str) -> None:
+    def _log_record(self, time_s: float, level: str, text: str, source: str) -> tuple[int, bytes]:
         if level.lower() not in LOG_LEVELS:
             raise ValueError(f"level must be one of {', '.join(LOG_LEVELS)}, got {level!r}")
-        message = Log(
-            timestamp=_timestamp(time_s),
-            level=LOG_LEVELS[level.lower()],
-            message=text,
-            name=source,
-        )
-        self._write(schemas.TOPIC_EVENTS, time_s, message)
+        message = Log(level=LOG_LEVELS[level.lower()], message=text, name=source)
+        message.timestamp.seconds, message.timestamp.nanos = _stamp(time_s)
+        return self._record(schemas.TOPIC_EVENTS, message)
 
     @property
     def closed(self) -> bool:
@@ -411,9 +361,42 @@ class Recorder:
         self.close()
 
 
-def _timestamp(time_s: float) -> dict[str, int]:
-    seconds, nanos = divmod(schemas.log_time_ns(time_s), 1_000_000_000)
-    return {"seconds": seconds, "nanos": nanos}
+def _state_message(state: VehicleState) -> Message:
+    """/vehicle/state. Repeated fields are extended in place: cheaper than constructor dicts."""
+    message = schemas.VehicleStateMsg(time_s=state.time_s, depth_m=state.depth_m)
+    message.eta.extend(state.eta.tolist())
+    message.nu.extend(state.nu.tolist())
+    message.nu_dot.extend(state.nu_dot.tolist())
+    message.quaternion.extend(state.quaternion.tolist())
+    forces, terms = state.forces, message.forces
+    terms.thrust.extend(forces.thrust.tolist())
+    terms.damping.extend(forces.damping.tolist())
+    terms.restoring.extend(forces.restoring.tolist())
+    terms.coriolis.extend(forces.coriolis.tolist())
+    message.current_ned_m_s.extend(state.current_ned_m_s.tolist())
+    return message
+
+
+def _frame_messages(state: VehicleState) -> tuple[FrameTransform, PoseInFrame]:
+    """/tf (world -> base_link) and /vehicle/pose: the same stamp, position and attitude.
+
+    The scalar fields of the nested messages are set directly: several times cheaper than
+    constructor dicts or CopyFrom.
+    """
+    tf = FrameTransform(parent_frame_id=schemas.FRAME_WORLD, child_frame_id=schemas.FRAME_BODY)
+    pose = PoseInFrame(frame_id=schemas.FRAME_WORLD)
+    stamp, pose_stamp = tf.timestamp, pose.timestamp
+    p, pose_p = tf.translation, pose.pose.position
+    q, pose_q = tf.rotation, pose.pose.orientation
+    stamp.seconds, stamp.nanos = pose_stamp.seconds, pose_stamp.nanos = _stamp(state.time_s)
+    p.x, p.y, p.z = pose_p.x, pose_p.y, pose_p.z = state.eta[:3].tolist()
+    q.w, q.x, q.y, q.z = pose_q.w, pose_q.x, pose_q.y, pose_q.z = state.quaternion.tolist()
+    return tf, pose
+
+
+def _stamp(time_s: float) -> tuple[int, int]:
+    """(seconds, nanos) of the log time of time_s, for a message's timestamp field."""
+    return divmod(schemas.log_time_ns(time_s), 1_000_000_000)
 
 
 def _summary_record(summary: dict) -> dict[str, str]:
