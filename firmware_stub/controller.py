@@ -12,6 +12,10 @@ small while roll and pitch stay small), and tau = M nu_dot_d + D(nu) nu + g(eta)
 thesis's diagonal model M and D. For a level vehicle at rest with psi = 0 this is exactly
 eq. 5.53 per DOF, so the needed forces of Table 5.2 follow. Thruster forces are
 U = L^+ tau (eq. 4.51), brought within the thrusters' limits when asked (`scale_into_limits`).
+
+This runs every control tick, so the 3-vector frame changes use plain floats (R and T as rows,
+T^-1 in closed form instead of a linear solve), where numpy's per-call cost would exceed the
+arithmetic; the six-DOF law itself stays in numpy.
 """
 
 from __future__ import annotations
@@ -22,10 +26,14 @@ import numpy as np
 
 from firmware_stub.vehicle import Vehicle
 from firmware_stub.vehicle_math import (
-    cross,
-    euler_rate_matrix,
-    restoring_forces,
-    rotation_matrix,
+    Vec3,
+    cross3,
+    euler_rate_inverse_rows,
+    euler_rate_rows,
+    mat_t_vec,
+    mat_vec,
+    restoring_force_terms,
+    rotation_rows,
     thruster_allocation,
     wrap_angle,
 )
@@ -67,28 +75,38 @@ class PDController:
             raise ValueError("k1 and k2 must be positive (A - BK Hurwitz, eq. 5.48)")
         self.saturate = saturate
         self.m = np.diag(vehicle.M_RB + vehicle.M_A)  # m_x of eq. 5.53, added mass included
+        # per-tick constants as plain floats: float arithmetic beats numpy on 3-vectors
+        self._r_G = vehicle.r_G_m.tolist()
+        self._r_B = vehicle.r_B_m.tolist()
 
     def update(self, eta: np.ndarray, nu: np.ndarray, reference: Reference) -> ControlOutput:
         """One control step from the measured eta, nu (yaw may be unwrapped)."""
         eta = np.asarray(eta, dtype=float)
         nu = np.asarray(nu, dtype=float)
-        phi, theta, psi = eta[3:]
-        R = rotation_matrix(phi, theta, psi)
-        T = euler_rate_matrix(phi, theta)
-        eta_dot = np.concatenate([R @ nu[:3], T @ nu[3:]])
+        phi, theta, psi = eta[3:].tolist()
+        nu1, omega = nu[:3].tolist(), nu[3:].tolist()
+        R = rotation_rows(phi, theta, psi)
+        eta_dot = np.array([*mat_vec(R, nu1), *mat_vec(euler_rate_rows(phi, theta), omega)])
         error = eta - reference.eta
         error[3:] = wrap_angle(error[3:])
         error_dot = eta_dot - reference.eta_dot
-        a = reference.eta_ddot - self.k1 * error - self.k2 * error_dot
-        nu_dot_d = np.concatenate([R.T @ a[:3] - cross(nu[3:], nu[:3]), np.linalg.solve(T, a[3:])])
+        a = (reference.eta_ddot - self.k1 * error - self.k2 * error_dot).tolist()
+        nu1_dot = _minus(mat_t_vec(R, a[:3]), cross3(omega, nu1))
+        omega_dot = mat_vec(euler_rate_inverse_rows(phi, theta), a[3:])
+        nu_dot_d = np.array([*nu1_dot, *omega_dot])
         v = self.vehicle
         damping = (v.damping_linear + v.damping_quadratic * np.abs(nu)) * nu
-        g = restoring_forces(R, v.weight_n, v.buoyancy_n, v.r_G_m, v.r_B_m)
+        g = np.array(restoring_force_terms(R[2], v.weight_n, v.buoyancy_n, self._r_G, self._r_B))
         wrench = self.m * nu_dot_d + damping + g
         thrust = thruster_allocation(v.L_pinv, wrench)
         if self.saturate:
             thrust = scale_into_limits(v, g, thrust)
         return ControlOutput(wrench=wrench, thrust_n=thrust, error=error)
+
+
+def _minus(a: Vec3, b: Vec3) -> Vec3:
+    """a - b of two 3-vectors, as floats."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> np.ndarray:
@@ -99,10 +117,12 @@ def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> 
     correction keeps its direction: when both heave thrusters of the thesis vehicle clip at
     the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
     """
-    low, high = -vehicle.max_reverse_n, vehicle.max_forward_n
-    hold = np.clip(vehicle.L_pinv @ g, low, high)
+    low, high = -vehicle.thrust_curve.max_reverse_n, vehicle.thrust_curve.max_forward_n
+    hold = np.minimum(np.maximum(vehicle.L_pinv @ g, low), high)
     correction = thrust_n - hold
-    with np.errstate(divide="ignore", invalid="ignore"):
-        room = np.where(correction > 0, (high - hold) / correction, (low - hold) / correction)
-    scale = float(np.min(room[correction != 0], initial=1.0))
-    return hold + min(max(scale, 0.0), 1.0) * correction
+    scale = 1.0
+    for h, c in zip(hold.tolist(), correction.tolist(), strict=True):
+        # the s at which this thruster reaches the limit it heads for
+        reach = (high - h) / c if c > 0 else (low - h) / c if c < 0 else 1.0
+        scale = min(scale, reach)
+    return hold + max(scale, 0.0) * correction

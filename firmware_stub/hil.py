@@ -30,25 +30,26 @@ CONTROLLER_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 VEHICLE_TYPES = (mavlink.MAV_TYPE_SUBMARINE,)
 
 
-def _thrust_limits(vehicle: Vehicle, sign_source: np.ndarray) -> np.ndarray:
-    return np.where(sign_source >= 0.0, vehicle.max_forward_n, vehicle.max_reverse_n)
+def _full_scale_n(vehicle: Vehicle, thrust: list[float]) -> list[float]:
+    """Each thruster's full-scale force on the side of its sign: max_forward_n or max_reverse_n."""
+    curve = vehicle.thrust_curve
+    return [curve.max_forward_n if u >= 0.0 else curve.max_reverse_n for u in thrust]
 
 
 def encode_demand(
     demand: Demand, vehicle: Vehicle, time_usec: int, lockstep: bool = True
 ) -> Message:
     """The HIL_ACTUATOR_CONTROLS that carries a demand."""
-    controls = np.zeros(N_CONTROLS)
     flags = FLAG_LOCKSTEP if lockstep else 0
     if demand.apply_wrench:
-        controls[:6] = demand.wrench / WRENCH_FULL_SCALE
+        controls = (demand.wrench / WRENCH_FULL_SCALE).tolist()
         flags |= FLAG_WRENCH
     else:
-        thrust = np.asarray(demand.thrust_n, dtype=float)
-        controls[: len(thrust)] = thrust / _thrust_limits(vehicle, thrust)
+        thrust = np.asarray(demand.thrust_n, dtype=float).tolist()
+        controls = [u / s for u, s in zip(thrust, _full_scale_n(vehicle, thrust), strict=True)]
     return mavlink.MAVLink_hil_actuator_controls_message(
         time_usec=time_usec,
-        controls=[float(c) for c in controls],
+        controls=controls + [0.0] * (N_CONTROLS - len(controls)),
         mode=mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
         flags=flags,
     )
@@ -56,12 +57,13 @@ def encode_demand(
 
 def decode_demand(msg: Message, vehicle: Vehicle) -> Demand:
     """What a HIL_ACTUATOR_CONTROLS demands (the inverse of `encode_demand`)."""
-    controls = np.asarray(msg.controls, dtype=float)
     if msg.flags & FLAG_WRENCH:
-        wrench = controls[:6] * WRENCH_FULL_SCALE
+        wrench = np.asarray(msg.controls[:6], dtype=float) * WRENCH_FULL_SCALE
         return Demand(wrench=wrench, thrust_n=vehicle.L_pinv @ wrench, apply_wrench=True)
-    demands = controls[: vehicle.n_thrusters]
-    thrust = demands * _thrust_limits(vehicle, demands)
+    demands = [float(c) for c in msg.controls[: vehicle.n_thrusters]]
+    thrust = np.array(
+        [c * s for c, s in zip(demands, _full_scale_n(vehicle, demands), strict=True)]
+    )
     return Demand(wrench=vehicle.L @ thrust, thrust_n=thrust)
 
 

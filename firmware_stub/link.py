@@ -91,36 +91,48 @@ class VehicleLink:
     def poll(self, timeout_s: float) -> list[Message]:
         """Messages from the vehicle: waits up to timeout_s for the first, then drains."""
         self.heartbeat_if_due()
-        first = self._receive(max(timeout_s, 1e-3))
-        msgs = [first] if first is not None else []
-        while (msg := self._receive(0.0)) is not None:
-            msgs.append(msg)
-        msgs = [m for m in msgs if self._note(m)]
-        self._check_alive()
+        msgs = self._drain()
+        if not msgs:
+            deadline = time.monotonic() + max(timeout_s, 1e-3)
+            while not msgs and (remaining := deadline - time.monotonic()) > 0:
+                self.master.select(min(remaining, 0.05))
+                msgs = self._drain()
+        now = self.clock()
+        msgs = [m for m in msgs if self._note(m, now)]
+        self._check_alive(now)
         return msgs
 
-    def _receive(self, timeout_s: float) -> Message | None:
-        """The next message, waiting up to timeout_s of wall time.
+    def _drain(self) -> list[Message]:
+        """Every message that has arrived, without waiting."""
+        msgs: list[Message] = []
+        if self._datagrams:
+            while datagram := self.master.recv():
+                msgs += self._parse_datagram(datagram)
+        else:
+            while (msg := self.master.recv_msg()) is not None:
+                msgs.append(msg)
+        return msgs
+
+    def _parse_datagram(self, datagram: bytes) -> list[Message]:
+        """The frames of one UDP datagram, as `mavudp.recv_msg` would parse them.
 
         pymavlink parses a UDP link as one byte stream; a datagram only ever holds whole
         frames, so bytes left over once a datagram's frames are parsed are a broken frame.
-        They are dropped before the next datagram is read, so that they cannot swallow it.
+        They are dropped before the next datagram is parsed, so that they cannot swallow it.
         """
-        deadline = time.monotonic() + timeout_s
-        while True:
-            if self._datagrams and self.master.mav.buf_len() > 0:
-                msg = self.master.mav.parse_char(b"")
-                if msg is not None:
-                    self.master.post_message(msg)
-                    return msg
-                self._drop_partial_frame()
-            msg = self.master.recv_msg()
-            if msg is not None:
-                return msg
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
-            self.master.select(min(remaining, 0.05))
+        master = self.master
+        if master.first_byte:
+            master.auto_mavlink_version(datagram)
+        parser = master.mav
+        msgs = []
+        msg = parser.parse_char(datagram)
+        while msg is not None:
+            master.post_message(msg)
+            msgs.append(msg)
+            msg = parser.parse_char(b"") if parser.buf_len() > 0 else None
+        if parser.buf_len() > 0:
+            self._drop_partial_frame()
+        return msgs
 
     def _drop_partial_frame(self) -> None:
         parser = self.master.mav
@@ -129,8 +141,8 @@ class VehicleLink:
         parser.expected_length = mavlink.HEADER_LEN_V1 + 2
         self.dropped_partial_frames += 1
 
-    def _check_alive(self) -> None:
-        silent_s = self.clock() - self.last_vehicle_message_s
+    def _check_alive(self, now: float) -> None:
+        silent_s = now - self.last_vehicle_message_s
         seen = self.last_vehicle_heartbeat_s > -float("inf")
         if self.lost_after_s is None or not seen or silent_s <= self.lost_after_s:
             return
@@ -143,9 +155,10 @@ class VehicleLink:
             f"vehicle lost: nothing from system {self.target_system} for {silent_s:.1f} s"
         )
 
-    def _note(self, msg: Message) -> bool:
+    def _note(self, msg: Message, now: float) -> bool:
         """Track the vehicle's heartbeat, arming and STATUSTEXT; False for other senders."""
-        if msg.get_type() == "BAD_DATA":
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
             if msg.reason == SIGNATURE_REFUSED:
                 self.refused_frames += 1
                 if self.refused_frames == 1:
@@ -154,12 +167,12 @@ class VehicleLink:
         if is_vehicle_heartbeat(msg):
             self.target_system = msg.get_srcSystem()
             self.vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.last_vehicle_heartbeat_s = self.clock()
-        elif msg.get_type() == "STATUSTEXT":
+            self.last_vehicle_heartbeat_s = now
+        elif kind == "STATUSTEXT":
             self.statustext = msg.text
         from_vehicle = msg.get_srcSystem() == self.target_system
         if from_vehicle:
-            self.last_vehicle_message_s = self.clock()
+            self.last_vehicle_message_s = now
         return from_vehicle
 
     def heartbeat_if_due(self) -> None:

@@ -17,7 +17,7 @@ file with a list of timed setpoints; each holds from its `time_s` until the next
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +54,12 @@ class Mission:
 
     times_s: tuple[float, ...]
     setpoints: tuple[np.ndarray, ...]
+    _references: tuple[Reference, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # built once: `reference` runs every control tick
+        references = tuple(Reference(eta=eta) for eta in self.setpoints)
+        object.__setattr__(self, "_references", references)
 
     @classmethod
     def hold(cls, eta: np.ndarray) -> Mission:
@@ -63,7 +69,7 @@ class Mission:
     def reference(self, time_s: float) -> Reference:
         """The reference at time_s (steps: no rate or acceleration feed-forward)."""
         index = max(0, bisect.bisect_right(self.times_s, time_s) - 1)
-        return Reference(eta=self.setpoints[index])
+        return self._references[index]
 
 
 def load_mission(path: str | Path) -> Mission:

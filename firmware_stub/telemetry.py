@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from firmware_stub.vehicle_math import rotation_matrix
+from firmware_stub.vehicle_math import mat_t_vec, rotation_rows
 
 EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial; flat earth is fine over a test site
 _RANK = {"HIL_STATE_QUATERNION": 1, "GLOBAL_POSITION_INT": 2, "VFR_HUD": 2, "LOCAL_POSITION_NED": 3}
@@ -55,8 +55,8 @@ class StateEstimate:
 
     @property
     def nu(self) -> np.ndarray:
-        R = rotation_matrix(*self.euler)
-        return np.concatenate([R.T @ self.velocity_ned, self.rates])
+        R = rotation_rows(*self.euler.tolist())
+        return np.array([*mat_t_vec(R, self.velocity_ned.tolist()), *self.rates.tolist()])
 
     def update(self, msg: object) -> None:
         """Take what a message says about the state (other messages are ignored)."""

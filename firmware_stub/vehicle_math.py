@@ -8,6 +8,9 @@ Fossen's notation (eta = [x y z phi theta psi], nu = [u v w p q r], tau = [X Y Z
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -15,39 +18,78 @@ NU_NAMES = ("u", "v", "w", "p", "q", "r")
 WRENCH_NAMES = ("X", "Y", "Z", "K", "M", "N")
 
 
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]  # rows; plain floats, for the controller's per-tick 3-vectors
+
+
 def skew(a: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix S(a) with S(a) b = a x b (Fossen 2011, eq. 2.10)."""
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def cross3(a: Sequence[float], b: Sequence[float]) -> Vec3:
+    """a x b of two 3-vectors, as floats."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b of two 3-vectors; np.cross costs ten times more on vectors this small."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    return np.array(cross3(a, b))
+
+
+def mat_vec(A: Mat3, x: Sequence[float]) -> Vec3:
+    """A x for a 3 x 3 matrix given as rows of floats."""
+    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = A
+    x1, x2, x3 = x
+    return (
+        a11 * x1 + a12 * x2 + a13 * x3,
+        a21 * x1 + a22 * x2 + a23 * x3,
+        a31 * x1 + a32 * x2 + a33 * x3,
+    )
+
+
+def mat_t_vec(A: Mat3, x: Sequence[float]) -> Vec3:
+    """A^T x for a 3 x 3 matrix given as rows of floats."""
+    return mat_vec(tuple(zip(*A, strict=True)), x)  # type: ignore[arg-type]
+
+
+def rotation_rows(phi: float, theta: float, psi: float) -> Mat3:
+    """R_b^n = Rz(psi) Ry(theta) Rx(phi), body FRD to NED (thesis eq. 4.9), as rows of floats."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    return (
+        (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
+        (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
+        (-sth, cth * sphi, cth * cphi),
     )
 
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R_b^n = Rz(psi) Ry(theta) Rx(phi), body FRD to NED (thesis eq. 4.9)."""
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, sth = np.cos(theta), np.sin(theta)
-    cpsi, spsi = np.cos(psi), np.sin(psi)
-    return np.array(
-        [
-            [cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth],
-            [spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi],
-            [-sth, cth * sphi, cth * cphi],
-        ]
-    )
+    """R_b^n (thesis eq. 4.9) as a matrix."""
+    return np.array(rotation_rows(phi, theta, psi))
+
+
+def euler_rate_rows(phi: float, theta: float) -> Mat3:
+    """T(Theta) with Theta_dot = T omega (thesis eq. 4.21); singular at theta = +-90 deg."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, tth = math.cos(theta), math.tan(theta)
+    return ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
 
 
 def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
-    """T(Theta) with Theta_dot = T omega (thesis eq. 4.21); singular at theta = +-90 deg."""
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, tth = np.cos(theta), np.tan(theta)
-    return np.array(
-        [[1.0, sphi * tth, cphi * tth], [0.0, cphi, -sphi], [0.0, sphi / cth, cphi / cth]]
-    )
+    """T(Theta) (thesis eq. 4.21) as a matrix."""
+    return np.array(euler_rate_rows(phi, theta))
+
+
+def euler_rate_inverse_rows(phi: float, theta: float) -> Mat3:
+    """T(Theta)^-1, omega = T^-1 Theta_dot, in closed form (Fossen 2021, inverse of eq. 2.29).
+
+    Unlike T it is finite at theta = +-90 deg; there T^-1 is singular instead.
+    """
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    return ((1.0, 0.0, -sth), (0.0, cphi, cth * sphi), (0.0, -sphi, cth * cphi))
 
 
 def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
@@ -92,7 +134,27 @@ def restoring_forces(
     R = R_b^n. A heavy, level vehicle has g_z = -(W - B) < 0, so holding depth needs
     tau_z = g_z: the thesis's -76.678 N in Table 5.2.
     """
-    k_b = R[2, :]  # R^T e_z: the NED down axis seen in the body frame
-    f_g = weight_n * k_b
-    f_b = -buoyancy_n * k_b
-    return -np.concatenate([f_g + f_b, cross(r_G, f_g) + cross(r_B, f_b)])
+    k_b = np.asarray(R)[2].tolist()  # R^T e_z: the NED down axis seen in the body frame
+    r_G_m, r_B_m = np.asarray(r_G).tolist(), np.asarray(r_B).tolist()
+    return np.array(restoring_force_terms(k_b, weight_n, buoyancy_n, r_G_m, r_B_m))
+
+
+def restoring_force_terms(
+    k_b: Sequence[float],
+    weight_n: float,
+    buoyancy_n: float,
+    r_G: Sequence[float],
+    r_B: Sequence[float],
+) -> tuple[float, ...]:
+    """g(eta) of `restoring_forces` as six floats, from k_b = R^T e_z (the last row of R)."""
+    f_g = (weight_n * k_b[0], weight_n * k_b[1], weight_n * k_b[2])
+    f_b = (-buoyancy_n * k_b[0], -buoyancy_n * k_b[1], -buoyancy_n * k_b[2])
+    (m_gx, m_gy, m_gz), (m_bx, m_by, m_bz) = cross3(r_G, f_g), cross3(r_B, f_b)
+    return (
+        -(f_g[0] + f_b[0]),
+        -(f_g[1] + f_b[1]),
+        -(f_g[2] + f_b[2]),
+        -(m_gx + m_bx),
+        -(m_gy + m_by),
+        -(m_gz + m_bz),
+    )
