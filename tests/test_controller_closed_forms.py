@@ -181,3 +181,16 @@ def test_body_velocity_from_ned_is_R_transpose() -> None:
         )
         R = rotation_matrix(*estimate.euler)
         assert_same(estimate.nu[:3], R.T @ estimate.velocity_ned)
+
+
+@pytest.mark.parametrize("angle", [math.inf, -math.inf, math.nan])
+def test_a_non_finite_attitude_gives_nan_not_an_exception(
+    thesis_vehicle: Vehicle, angle: float
+) -> None:
+    """math.cos raises on +-inf where numpy gave NaN: a broken state must not stop the loop."""
+    pd = PDController(thesis_vehicle, 9.0, 6.0)
+    with np.errstate(invalid="ignore"):
+        out = pd.update(
+            np.array([0.0, 0.0, 1.0, angle, 0.0, 0.0]), np.zeros(6), Reference(np.zeros(6))
+        )
+    assert np.isnan(out.wrench).all() and np.isnan(out.thrust_n).all()
