@@ -22,6 +22,7 @@ from firmware_stub.controller import PDController
 from firmware_stub.field import OUTPUTS, ThrusterCommands, fly, neutralise, serve_lockstep
 from firmware_stub.hil import LockstepController
 from firmware_stub.link import (
+    DEFAULT_BUSY_WAIT_US,
     MODE_MANUAL,
     VEHICLE_LOST_S,
     LinkError,
@@ -50,6 +51,16 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _not_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
     return value
 
 
@@ -85,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="answer a lockstep simulator's ticks with HIL_ACTUATOR_CONTROLS (hil-actuators or "
         "hil-wrench) instead of flying on the wall clock",
+    )
+    p.add_argument(
+        "--busy-wait-us",
+        type=_not_negative,
+        default=DEFAULT_BUSY_WAIT_US,
+        metavar="US",
+        help="--lockstep: poll for the next tick for up to US microseconds before sleeping, "
+        "which halves a tick's latency on VMs at the cost of a busy core while the "
+        f"simulator runs (default {DEFAULT_BUSY_WAIT_US:g}; 0 sleeps at once)",
     )
     p.add_argument("--rate", type=_positive, default=50.0, metavar="HZ", help="control rate")
     p.add_argument("--k1", type=_positive, default=9.0, help="PD stiffness (thesis: 9)")
@@ -132,7 +152,10 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     # Lockstep: the simulator owns time and may pause between runs, so silence is no loss.
     lost_after_s = None if args.lockstep else VEHICLE_LOST_S
-    link = VehicleLink(args.connect, signing_key=key, lost_after_s=lost_after_s)
+    busy_wait_s = args.busy_wait_us * 1e-6 if args.lockstep else 0.0
+    link = VehicleLink(
+        args.connect, signing_key=key, lost_after_s=lost_after_s, busy_wait_s=busy_wait_s
+    )
     armed_by_us = False
     try:
         if args.lockstep:

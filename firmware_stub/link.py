@@ -5,7 +5,8 @@ MAV_CMD_SET_MESSAGE_INTERVAL, telemetry, and RC_CHANNELS_OVERRIDE (or, for the s
 HIL_ACTUATOR_CONTROLS). The controller is sysid 255, compid 191, a GCS-type peer.
 With a signing key every frame is signed and unsigned or wrongly signed ones are dropped
 (counted). With `lost_after_s`, `poll` raises VehicleLostError once a vehicle that was there has
-sent nothing for that long (the simulator or the autopilot died, or the link did).
+sent nothing for that long (the simulator or the autopilot died, or the link did). With
+`busy_wait_s` (lockstep), `poll` polls for that long before it sleeps (see `busy_wait`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from typing import TypeVar
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire protocol
 
@@ -46,6 +48,28 @@ TELEMETRY = (
 )
 
 
+T = TypeVar("T")
+DEFAULT_BUSY_WAIT_US = 1000.0  # lockstep answers come within ~0.2 ms; a slow peer costs 1 ms
+_yield_core: Callable[[], None] = getattr(os, "sched_yield", None) or (lambda: time.sleep(0))
+
+
+def busy_wait(poll: Callable[[], T], budget_s: float) -> T:
+    """Call the non-blocking `poll` until it returns something or budget_s has passed,
+    yielding the core between calls; its last result.
+
+    Lockstep waits this way before it sleeps. Waking a process that sleeps on another core
+    costs an inter-processor interrupt, on a virtual machine 50-100 us through the
+    hypervisor: more than a whole lockstep tick's work, paid twice a tick. A peer that polls
+    is reached without one. Yielding lets a peer that shares the core run.
+    """
+    result = poll()
+    deadline = time.perf_counter() + budget_s
+    while not result and time.perf_counter() < deadline:
+        _yield_core()
+        result = poll()
+    return result
+
+
 class LinkError(Exception):
     """The vehicle did not do what was asked (no heartbeat, arming refused): one line."""
 
@@ -63,8 +87,10 @@ class VehicleLink:
         clock: Callable[[], float] = time.monotonic,
         signing_key: SigningKey | None = None,
         lost_after_s: float | None = None,
+        busy_wait_s: float = 0.0,
     ) -> None:
         self.connection = connection
+        self.busy_wait_s = busy_wait_s
         self.clock = clock
         self.lost_after_s = lost_after_s
         self.master = mavutil.mavlink_connection(
@@ -91,7 +117,7 @@ class VehicleLink:
     def poll(self, timeout_s: float) -> list[Message]:
         """Messages from the vehicle: waits up to timeout_s for the first, then drains."""
         self.heartbeat_if_due()
-        msgs = self._drain()
+        msgs = busy_wait(self._drain, min(self.busy_wait_s, timeout_s))
         if not msgs:
             deadline = time.monotonic() + max(timeout_s, 1e-3)
             while not msgs and (remaining := deadline - time.monotonic()) > 0:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_stub.config import ConfigError
+from firmware_stub.link import DEFAULT_BUSY_WAIT_US
 from firmware_stub.signing import FLAG as SIGNING_FLAG
 from firmware_stub.signing import load_key
 from uuv_hil.hil.junit import JUnitReport
@@ -20,6 +21,13 @@ def _positive(text: str) -> float:
     value = float(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _not_negative(text: str) -> float:
+    value = float(text)
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
     return value
 
 
@@ -56,6 +64,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"wall time to wait for each tick's answer (default {DEFAULT_TIMEOUT_S:g} s)",
     )
     p.add_argument(
+        "--busy-wait-us",
+        type=_not_negative,
+        default=DEFAULT_BUSY_WAIT_US,
+        metavar="US",
+        help="--controller external: poll for each tick's answer for up to US microseconds "
+        "before sleeping, which halves a tick's latency on VMs at the cost of a busy core "
+        f"while the controller computes (default {DEFAULT_BUSY_WAIT_US:g}; 0 sleeps at once)",
+    )
+    p.add_argument(
         "--connect-timeout",
         type=_positive,
         default=DEFAULT_CONNECT_TIMEOUT_S,
@@ -84,7 +101,8 @@ class HilRun:
             raise ConfigError(args.signing_key, SIGNING_FLAG, "needs --controller external")
         key = load_key(args.signing_key) if args.signing_key else None
         self.options = LockstepOptions(args.lockstep_timeout, args.connect_timeout, key)
-        self.link = UdpLink(args.mavlink) if self.external else None
+        busy_wait_s = args.busy_wait_us * 1e-6
+        self.link = UdpLink(args.mavlink, busy_wait_s) if self.external else None
 
     def scenario(self, scenario: Scenario) -> Scenario:
         return replace(scenario, transport=self.transport) if self.transport else scenario

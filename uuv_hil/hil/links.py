@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.config import ConfigError
 from firmware_stub.hil import CONTROLLER_COMPID, CONTROLLER_SYSID, LockstepController
+from firmware_stub.link import busy_wait
 from uuv_hil.transport.udp import warn_if_every_interface
 
 DEFAULT_EXTERNAL_CONNECTION = "udpin:127.0.0.1:14560"
@@ -72,13 +73,19 @@ def _udp_address(connection: str) -> tuple[str, int]:
 
 
 class UdpLink:
-    """Listens on udpin:HOST:PORT and answers whoever sent the last datagram."""
+    """Listens on udpin:HOST:PORT and answers whoever sent the last datagram.
+
+    `receive` polls for up to busy_wait_s before it sleeps (`firmware_stub.link.busy_wait`).
+    """
 
     lossless = False
 
-    def __init__(self, connection: str = DEFAULT_EXTERNAL_CONNECTION) -> None:
+    def __init__(
+        self, connection: str = DEFAULT_EXTERNAL_CONNECTION, busy_wait_s: float = 0.0
+    ) -> None:
         address = _udp_address(connection)
         self.connection = connection
+        self.busy_wait_s = busy_wait_s
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._socket.bind(address)
@@ -96,10 +103,25 @@ class UdpLink:
             self._socket.sendto(frame, self.peer)
 
     def receive(self, timeout_s: float) -> bytes | None:
+        busy_s = min(self.busy_wait_s, timeout_s)
+        if busy_s > 0:
+            self._socket.setblocking(False)
+            data = busy_wait(self._receive_now, busy_s)
+            if data is not None or busy_s >= timeout_s:
+                return data
+            timeout_s -= busy_s
         self._socket.settimeout(max(timeout_s, 1e-4))
         try:
             data, self.peer = self._socket.recvfrom(MAX_DATAGRAM)
         except TimeoutError:
+            return None
+        return data
+
+    def _receive_now(self) -> bytes | None:
+        """A datagram that has arrived, or None (the socket is non-blocking)."""
+        try:
+            data, self.peer = self._socket.recvfrom(MAX_DATAGRAM)
+        except BlockingIOError:
             return None
         return data
 
