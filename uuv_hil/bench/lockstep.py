@@ -2,18 +2,20 @@
 
 `lockstep_ticks_per_s`: `uuv-hil run BENCH --controller external` (MCAP log on, default
 telemetry, 50 Hz control, 1 kHz full-model physics) against `python -m firmware_stub
---lockstep` in another process. The rate is read from the log itself: the wall-clock
+--lockstep` in another process, both with their default `--busy-wait-us` (they poll for
+the other's frames before they sleep). The rate is read from the log itself: the wall-clock
 publish times of the /vehicle/state records, so process start-up and the connect
 handshake do not count, and the figure is what the user's command achieves.
 
 `lockstep_light_controller_ticks_per_s`: the same run against examples/lockstep_controller.py,
-a plain pymavlink controller whose per-tick work is about the floor's: what the simulator
-side alone allows.
+a plain pymavlink controller whose per-tick work is about the floor's and which sleeps in
+pymavlink's blocking receive.
 
 `pymavlink_floor_ticks_per_s`: two processes that do nothing but the tick's traffic with
 pymavlink's own connection objects (mavutil): the simulator side sends LOCAL_POSITION_NED
 and HIL_STATE_QUATERNION (a HEARTBEAT once per simulated second) and waits for the
-HIL_ACTUATOR_CONTROLS echoing its time_usec, the controller side answers each tick.
+HIL_ACTUATOR_CONTROLS echoing its time_usec, the controller side answers each tick; both
+sleep in pymavlink's blocking receive.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ CONTROL_RATE_HZ = 50.0
 CONTROLS = [0.1, -0.1, 0.2, 0.2] + [0.0] * 12
 FLOOR_START_S = 30.0  # to spawn the floor's controller process
 FLOOR_LIFETIME_S = 900.0  # it stops by itself after this, whatever happens
+ROUNDS = 3  # each figure is the best of this many runs, taken in turns
 
 # Hold 0.5 m depth with the PD, full model, realistic thrusters, as a HIL CI job would.
 SCENARIO = """
@@ -198,17 +201,24 @@ class PymavlinkFloor(AbstractContextManager["PymavlinkFloor"]):
 
 @measurement("lockstep")
 def lockstep(quick: bool) -> Figures:
-    """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink."""
+    """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink.
+
+    Each of the three is measured three times, taking turns, and keeps its best: another
+    job on the machine only ever slows a run down, and taking turns spreads it over all.
+    """
     duration_s = 8.0 if quick else 120.0
     floor_ticks = round(duration_s * CONTROL_RATE_HZ / 3)
+    floors, rates, lights = [], [], []
     with PymavlinkFloor() as pymavlink, tempfile.TemporaryDirectory(prefix="uuv-hil-") as tmp:
-        floors = [pymavlink.run(floor_ticks)]
-        ticks, wall_s = lockstep_run(duration_s, Path(tmp), firmware_stub_command)
-        floors.append(pymavlink.run(floor_ticks))
-        light_ticks, light_wall_s = lockstep_run(duration_s, Path(tmp), light_controller_command)
-        floors.append(pymavlink.run(floor_ticks))
-    floor = max(floors)  # best of before, between and after: another job only lowers it
-    rate, light = ticks / wall_s, light_ticks / light_wall_s
+        for _ in range(ROUNDS):
+            floors.append(pymavlink.run(floor_ticks))
+            ticks, wall_s = lockstep_run(duration_s, Path(tmp), firmware_stub_command)
+            rates.append(ticks / wall_s)
+            light_ticks, light_wall_s = lockstep_run(
+                duration_s, Path(tmp), light_controller_command
+            )
+            lights.append(light_ticks / light_wall_s)
+    floor, rate, light = max(floors), max(rates), max(lights)
     return {
         "lockstep_ticks_per_s": rate,
         "lockstep_realtime_factor": rate / CONTROL_RATE_HZ,
