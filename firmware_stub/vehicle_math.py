@@ -118,7 +118,7 @@ def saturate_thrust(
     f: np.ndarray, max_reverse_n: np.ndarray, max_forward_n: np.ndarray
 ) -> np.ndarray:
     """Clamp each thruster force to [-max_reverse_n, max_forward_n] (limits positive, N)."""
-    return np.clip(f, -np.asarray(max_reverse_n), np.asarray(max_forward_n))
+    return np.minimum(np.maximum(f, -np.asarray(max_reverse_n)), max_forward_n)  # np.clip: 3x
 
 
 def thruster_allocation(L_pinv: np.ndarray, tau: np.ndarray) -> np.ndarray:

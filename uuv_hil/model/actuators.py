@@ -25,6 +25,7 @@ class ThrusterBank:
         self.ideal = ideal
         self.commanded_n = np.zeros(vehicle.n_thrusters)
         self.actual_n = np.zeros(vehicle.n_thrusters)
+        self._limits_n = (vehicle.max_reverse_n, vehicle.max_forward_n)  # built once: per tick
 
     def command(self, thrust_n: np.ndarray) -> None:
         """Set the force demand (N per thruster), saturated unless ideal."""
@@ -35,9 +36,7 @@ class ThrusterBank:
                 f"got {thrust_n.size} commands"
             )
         if not self.ideal:
-            thrust_n = saturate_thrust(
-                thrust_n, self.vehicle.max_reverse_n, self.vehicle.max_forward_n
-            )
+            thrust_n = saturate_thrust(thrust_n, *self._limits_n)
         self.commanded_n = thrust_n
 
     @property
