@@ -8,6 +8,7 @@ log (`--log PATH`, default logs/<UTC timestamp>_sim_<vehicle>.mcap; `--no-log`).
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import time
@@ -172,6 +173,9 @@ def run_realtime(router: Router, duration_s: float | None, stats: LoopStats | No
     moves on to the next slot instead of running the missed ones in a burst.
     """
     router.pump(router.vehicle.plant.dt_s)  # the first step compiles the plant's kernel
+    # Everything alive now (modules, numba's type system) lives for the whole run: frozen,
+    # a full collection no longer walks it (it took 40-110 ms, a stalled loop, every few s).
+    gc.freeze()
     start = time.monotonic() - router.vehicle.time_s
     due = time.monotonic()
     slipped_s = 0.0
