@@ -68,6 +68,7 @@ def test_run_that_diverges_stops_with_one_line_and_a_finalised_log(tmp_path, tra
     assert DIVERGED.search(line) and str(scenario) in line and "reduce dt_s" in line
     assert "Traceback" not in result.stderr
     assert_finalised_with_error(log)
+    assert "result:     FAILED" in run_cli("log", "info", str(log)).stdout
 
 
 @pytest.mark.timeout(60)

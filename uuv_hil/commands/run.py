@@ -138,6 +138,8 @@ def run_recorded(
             )
     except (DivergenceError, LockstepError) as exc:
         sinks.event(exc.time_s, "error", str(exc))
+        # The log says the run failed and why (`uuv-hil log info`: FAILED, not unknown).
+        summary = {"scenario": scenario.name, "passed": False, "error": str(exc)}
         raise
     finally:
         sinks.close(summary)
