@@ -43,10 +43,11 @@ def test_bad_input_is_one_line_exit_2(args, problem):
 
 
 def start_sim(vehicle: str, *args: str) -> subprocess.Popen:
-    """`uuv-hil sim --vehicle configs/vehicles/VEHICLE.toml ARGS` in the background."""
+    """`uuv-hil sim --vehicle configs/vehicles/VEHICLE.toml ARGS --no-log` in the background
+    (these tests read the MAVLink, not the log; the repository's logs/ stays clean)."""
     config = str(CONFIGS / f"{vehicle}.toml")
     return subprocess.Popen(
-        [sys.executable, "-m", "uuv_hil", "sim", "--vehicle", config, *args],
+        [sys.executable, "-m", "uuv_hil", "sim", "--vehicle", config, *args, "--no-log"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

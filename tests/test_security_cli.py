@@ -213,7 +213,7 @@ def test_mavproxy_signing_key_commands_a_signed_simulator(tmp_path):
     gcs_port, companion_port = free_udp_port(), free_udp_port()
     simulator = start_sim("bluerov2", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
                           "--mavlink", f"udpin:127.0.0.1:{companion_port}",
-                          "--duration", "120", "--no-log", "--signing-key", str(key))  # fmt: skip
+                          "--duration", "120", "--signing-key", str(key))  # fmt: skip
     proxy = Mavproxy(f"udpin:127.0.0.1:{gcs_port}", tmp_path)
     observer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{companion_port}", source_system=254)
 
