@@ -29,6 +29,7 @@ import pytest
 
 from firmware_stub.control_law import ControlLaw
 from firmware_stub.hil import LockstepController
+from firmware_stub.link import DEFAULT_BUSY_WAIT_US
 from uuv_hil.hil.links import InProcessLink, Link, UdpLink
 from uuv_hil.hil.lockstep import DEFAULT_TIMEOUT_S, LockstepOptions
 from uuv_hil.recording.tee import RunSink
@@ -75,7 +76,7 @@ class HilRunner:
         return run_scenario(scenario, recorder, link=link, lockstep=options)
 
     def _start(self, command: Sequence[str]) -> UdpLink:
-        link = UdpLink("udpin:127.0.0.1:0")
+        link = UdpLink("udpin:127.0.0.1:0", busy_wait_s=DEFAULT_BUSY_WAIT_US * 1e-6)  # as the CLI
         self._links.append(link)
         connect = f"udpout:127.0.0.1:{link.port}"
         self._programs.append(subprocess.Popen([arg.format(connect=connect) for arg in command]))
