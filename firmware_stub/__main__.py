@@ -64,6 +64,12 @@ def _not_negative(text: str) -> float:
     return value
 
 
+def _sysid(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 255:
+        raise argparse.ArgumentTypeError(f"a MAVLink system id is 1..255, got {text}")
+    return int(text)
+
+
 def _channels(text: str) -> list[int]:
     try:
         channels = [int(c) for c in text.split(",")]
@@ -105,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="--lockstep: poll for the next tick for up to US microseconds before sleeping, "
         "which halves a tick's latency on VMs at the cost of a busy core while the "
         f"simulator runs (default {DEFAULT_BUSY_WAIT_US:g}; 0 sleeps at once)",
+    )
+    p.add_argument(
+        "--target-system",
+        type=_sysid,
+        metavar="SYSID",
+        help="the vehicle's MAVLink system id (default: the first vehicle heard); other "
+        "vehicles on the link are ignored",
     )
     p.add_argument("--rate", type=_positive, default=50.0, metavar="HZ", help="control rate")
     p.add_argument("--k1", type=_positive, default=9.0, help="PD stiffness (thesis: 9)")
@@ -154,7 +167,11 @@ def main(argv: list[str] | None = None) -> int:
     lost_after_s = None if args.lockstep else VEHICLE_LOST_S
     busy_wait_s = args.busy_wait_us * 1e-6 if args.lockstep else 0.0
     link = VehicleLink(
-        args.connect, signing_key=key, lost_after_s=lost_after_s, busy_wait_s=busy_wait_s
+        args.connect,
+        signing_key=key,
+        lost_after_s=lost_after_s,
+        busy_wait_s=busy_wait_s,
+        target_system=args.target_system,
     )
     armed_by_us = False
     try:

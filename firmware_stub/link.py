@@ -88,7 +88,10 @@ class VehicleLink:
         signing_key: SigningKey | None = None,
         lost_after_s: float | None = None,
         busy_wait_s: float = 0.0,
+        target_system: int | None = None,
     ) -> None:
+        """target_system: the vehicle to fly; None flies the first one heard. Either way,
+        once it is known, other vehicles' heartbeats and messages are ignored (counted)."""
         self.connection = connection
         self.busy_wait_s = busy_wait_s
         self.clock = clock
@@ -101,7 +104,9 @@ class VehicleLink:
         )
         if signing_key is not None:
             sign(self.master.mav, new_signing(signing_key))
-        self.target_system = 1
+        self.target_system = 1 if target_system is None else target_system
+        self._target_locked = target_system is not None
+        self.other_vehicles: set[int] = set()
         self.vehicle_armed = False
         self.last_vehicle_heartbeat_s = -float("inf")
         self.last_vehicle_message_s = -float("inf")
@@ -191,7 +196,11 @@ class VehicleLink:
                     print(f"refused {describe_refused(bytes(msg.data))}", file=sys.stderr)
             return False
         if is_vehicle_heartbeat(msg):
-            self.target_system = msg.get_srcSystem()
+            if not self._target_locked:
+                self.target_system, self._target_locked = msg.get_srcSystem(), True
+            if msg.get_srcSystem() != self.target_system:
+                self._note_other_vehicle(msg.get_srcSystem())
+                return False
             self.vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.last_vehicle_heartbeat_s = now
         elif kind == "STATUSTEXT":
@@ -200,6 +209,16 @@ class VehicleLink:
         if from_vehicle:
             self.last_vehicle_message_s = now
         return from_vehicle
+
+    def _note_other_vehicle(self, sysid: int) -> None:
+        """Another vehicle on the link: never flown, said once per vehicle."""
+        if sysid not in self.other_vehicles:
+            self.other_vehicles.add(sysid)
+            print(
+                f"ignoring vehicle {sysid}: flying vehicle {self.target_system} "
+                "(--target-system chooses)",
+                file=sys.stderr,
+            )
 
     def heartbeat_if_due(self) -> None:
         now = self.clock()

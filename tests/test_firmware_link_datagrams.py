@@ -33,3 +33,35 @@ def test_a_truncated_datagram_does_not_swallow_the_next_one() -> None:
         link.close()
     assert sum(m.get_type() == "HEARTBEAT" for m in received) == 20
     assert link.dropped_partial_frames >= 20
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("target", [None, 2])
+def test_the_controller_flies_one_vehicle_and_ignores_the_others(target, capsys) -> None:
+    port = free_udp_port()
+    link = VehicleLink(f"udpin:127.0.0.1:{port}", target_system=target)
+    first, second = mavlink.MAVLink(None, 1, 1), mavlink.MAVLink(None, 2, 1)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def send(vehicle: mavlink.MAVLink, base_mode: int) -> None:
+        frame = vehicle.heartbeat_encode(12, 3, base_mode, 19, 3).pack(vehicle)
+        sender.sendto(bytes(frame), ("127.0.0.1", port))
+
+    try:
+        send(first, 81)  # disarmed
+        send(second, 81 | 128)  # armed
+        send(first, 81)
+        received = []
+        for _ in range(20):
+            received += link.poll(0.1)
+            if len(received) >= 2 - (target is not None):
+                break
+    finally:
+        sender.close()
+        link.close()
+    flown = 1 if target is None else 2
+    assert link.target_system == flown
+    assert {m.get_srcSystem() for m in received} == {flown}
+    assert link.vehicle_armed == (flown == 2)  # the other vehicle's arming state is not ours
+    assert link.other_vehicles == {3 - flown}
+    assert f"ignoring vehicle {3 - flown}: flying vehicle {flown}" in capsys.readouterr().err
