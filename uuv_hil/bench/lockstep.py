@@ -206,7 +206,7 @@ def lockstep(quick: bool) -> Figures:
     Each of the three is measured three times, taking turns, and keeps its best: another
     job on the machine only ever slows a run down, and taking turns spreads it over all.
     """
-    duration_s = 8.0 if quick else 120.0
+    duration_s = 20.0 if quick else 120.0
     floor_ticks = round(duration_s * CONTROL_RATE_HZ / 3)
     floors, rates, lights = [], [], []
     with PymavlinkFloor() as pymavlink, tempfile.TemporaryDirectory(prefix="uuv-hil-") as tmp:
