@@ -21,7 +21,6 @@ from uuv_hil.hil.lockstep import state_messages
 from uuv_hil.model.plant import Plant
 from uuv_hil.recording.recorder import Recorder
 from uuv_hil.recording.synthetic import THESIS_VEHICLE, write_synthetic_run
-from uuv_hil.replay.rerun_views import replay
 
 REPLAY_LOG_S = 600.0
 LOG_RATE_HZ = 50.0
@@ -57,6 +56,8 @@ def write_rate(n_ticks: int, workdir: Path) -> float:
 
 def replay_time(log_s: float, workdir: Path) -> float:
     """Seconds to convert a synthetic log_s-second, 50 Hz run log to .rrd."""
+    from uuv_hil.replay.rerun_views import replay  # rerun: ~0.5 s to import, for every command
+
     log = workdir / "synthetic.mcap"
     write_synthetic_run(log, duration_s=log_s, rate_hz=LOG_RATE_HZ)
     start = time.perf_counter()

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 from uuv_hil.cli import output_file
-from uuv_hil.replay.rerun_views import replay, require_display
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,6 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: every uuv-hil command imports this module to build
+    # its parser, and rerun takes ~0.5 s to import.
+    from uuv_hil.replay.rerun_views import replay, require_display
+
     if args.spawn:
         require_display("--spawn")
     rrd = None if args.spawn or args.connect else args.rrd or args.log.with_suffix(".rrd")

@@ -17,7 +17,6 @@ from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.recorder import Recorder, default_log_path, raise_on_sigterm
 from uuv_hil.recording.run_log import open_scenario_log
 from uuv_hil.recording.tee import RunSink, Tee
-from uuv_hil.replay import LiveViewer, replay
 from uuv_hil.scenario.config import Scenario, load_scenario
 from uuv_hil.scenario.runner import run_scenario
 
@@ -118,6 +117,8 @@ def open_sinks(args: argparse.Namespace, scenario: Scenario, several: bool) -> T
         sinks.append(open_scenario_log(scenario, log_path(args, scenario, several)))
     if args.rerun:
         connect = None if args.rerun == "spawn" else args.rerun
+        from uuv_hil.replay import LiveViewer  # rerun: ~0.5 s to import, only when asked for
+
         sinks.append(LiveViewer(scenario.vehicle, name=scenario.name, connect=connect))
     return Tee(sinks) if sinks else None
 
@@ -151,6 +152,8 @@ def print_log_commands(summary: dict[str, Any], rrd: bool) -> None:
     log = Path(summary["log"])
     print(f"  log: {log}  (open in Foxglove, or: rerun {log})", flush=True)
     if rrd:
+        from uuv_hil.replay import replay  # rerun: ~0.5 s to import, only with --rrd
+
         replay(log, rrd=log.with_suffix(".rrd"))
         print(
             f"  rerun recording: {log.with_suffix('.rrd')}  (open: rerun {log.with_suffix('.rrd')})"
