@@ -81,10 +81,13 @@ def _check_keys(report: dict, keys: tuple[str, ...], targets: set[str]) -> None:
 def test_quick_sweep_bench_measures_both_pools(tmp_path: Path) -> None:
     report = _quick_report(tmp_path, "sweep")
     keys = ("sweep_variants_per_s_1_worker", "sweep_variants_per_s_2_workers", "sweep_scaling")
-    _check_keys(report, keys, {"sweep_scaling"})
+    _check_keys(report, (*keys, "sweep_run_slowdown", "sweep_pool_efficiency"), {"sweep_scaling"})
     one, two = report["sweep_variants_per_s_1_worker"], report["sweep_variants_per_s_2_workers"]
     assert one > 0 and two > 0
     assert report["sweep_scaling"] == pytest.approx(two / one)
+    assert report["sweep_run_slowdown"] > 0
+    efficiency = report["sweep_scaling"] * report["sweep_run_slowdown"] / 2
+    assert report["sweep_pool_efficiency"] == pytest.approx(efficiency)
 
 
 @pytest.mark.timeout(180)
