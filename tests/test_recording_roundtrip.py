@@ -163,7 +163,12 @@ def test_chunks_are_zstd_bounded_in_size_and_in_sim_time(tmp_path: Path) -> None
     largest_message = max(len(raw) for _, _, raw in run.frames) + 1024
     assert max(c.uncompressed_size for c in chunks) <= CHUNK_SIZE_BYTES + largest_message
     assert any(c.uncompressed_size > CHUNK_SIZE_BYTES // 2 for c in chunks)
-    assert all(c.compressed_size < c.uncompressed_size for c in chunks)
+    # zstd pays off on every chunk of some size (one the wall-clock flusher closes right after
+    # a message or two can come out a few bytes larger), and on the log as a whole
+    assert all(
+        c.compressed_size < c.uncompressed_size for c in chunks if c.uncompressed_size > 1024
+    )
+    assert sum(c.compressed_size for c in chunks) < sum(c.uncompressed_size for c in chunks) / 2
     assert all(c.message_end_time - c.message_start_time <= MAX_CHUNK_SPAN_NS for c in chunks)
 
 
