@@ -12,9 +12,9 @@ from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, 
 from firmware_stub.vehicle import load_vehicle
 from tests.conftest import VEHICLES
 from uuv_hil.hil.links import frame_parser
-from uuv_hil.hil.lockstep import TickPacker, pack, state_messages
+from uuv_hil.hil.lockstep import TickPacker, state_messages
 from uuv_hil.model.plant import Plant
-from uuv_hil.transport.packer import FramePacker
+from uuv_hil.transport.packer import FramePacker, pack_message
 
 
 def _random_states(n: int) -> list:
@@ -37,7 +37,7 @@ def test_tick_frames_are_pymavlinks_bytes_with_advancing_sequence() -> None:
     packer = TickPacker(fast)
     for i, state in enumerate(_random_states(300)):
         time_usec = 20_000 * i + 7
-        expected = [pack(m, reference) for m in state_messages(state, time_usec)]
+        expected = [pack_message(m, reference) for m in state_messages(state, time_usec)]
         assert packer.pack(state, time_usec) == expected
     assert fast.seq == reference.seq == (2 * 301) % 256
 
@@ -55,7 +55,7 @@ def test_frame_packer_matches_pymavlink_and_parses(message) -> None:
     fast.seq = reference.seq = 255  # wraps to 0
     values = message.unpacker.unpack(message.unpacker.pack(*_wire_values(message)))
     frame = FramePacker(type(message), fast).pack(*values)
-    assert frame == pack(message, reference) and fast.seq == 0
+    assert frame == pack_message(message, reference) and fast.seq == 0
     (parsed,) = frame_parser().parse_buffer(frame)
     assert parsed.get_type() == message.get_type()
 

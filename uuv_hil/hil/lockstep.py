@@ -30,7 +30,7 @@ from uuv_hil.model.kinematics import rotation_from_quaternion
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.faults import FaultyLink, LinkFaults
-from uuv_hil.transport.packer import FramePacker
+from uuv_hil.transport.packer import FramePacker, pack_message
 
 Message = mavlink.MAVLink_message
 SYSID, COMPID = 1, 1
@@ -126,16 +126,9 @@ class TickPacker:
 
     def pack(self, state: VehicleState, time_usec: int) -> list[bytes]:
         if self._packers is None:
-            return [pack(msg, self.encoder) for msg in state_messages(state, time_usec)]
+            return [pack_message(msg, self.encoder) for msg in state_messages(state, time_usec)]
         local_position, hil_state = tick_fields(state, time_usec)
         return [self._packers[0].pack(*local_position), self._packers[1].pack(*hil_state)]
-
-
-def pack(msg: Message, encoder: mavlink.MAVLink) -> bytes:
-    """msg as a frame from encoder's sender, advancing its sequence number as `send` does."""
-    frame = msg.pack(encoder)
-    encoder.seq = (encoder.seq + 1) % 256
-    return frame
 
 
 def _velocity_ned(state: VehicleState) -> np.ndarray:
@@ -216,7 +209,7 @@ class LockstepSession:
         self.time_s = state.time_s
         frames = []
         if state.time_s >= self._next_heartbeat_s:
-            frames.append(pack(self._heartbeat(), self._encoder))
+            frames.append(pack_message(self._heartbeat(), self._encoder))
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
         frames += self._tick_packer.pack(state, time_usec)
         tick_datagram = b"".join(frames)  # one datagram: a tick arrives whole or not at all
@@ -344,7 +337,7 @@ class LockstepSession:
         return mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, *sender)
 
     def _send(self, msg: Message) -> None:
-        frame = pack(msg, self._encoder)
+        frame = pack_message(msg, self._encoder)
         self._log("from_vehicle", frame)
         self.link.send(frame)
 

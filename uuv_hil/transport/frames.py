@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.signing import SigningKey, new_signing, sign
+from uuv_hil.transport.packer import pack_message
 
 FrameHook = Callable[[str, bytes, float], None]
 TO_VEHICLE, FROM_VEHICLE = "to_vehicle", "from_vehicle"
@@ -86,8 +87,7 @@ class FrameLink:
 
     def send(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         """Pack as MAVLink 2 from system 1, component 1 and write it."""
-        raw = bytes(msg.pack(self._packer))
-        self._packer.seq = (self._packer.seq + 1) % 256
+        raw = pack_message(msg, self._packer)
         self._write(raw)
         if self.on_frame:
             self.on_frame(FROM_VEHICLE, raw, now_s)

@@ -18,6 +18,14 @@ _HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys,
 _CRC = struct.Struct("<H")
 
 
+def pack_message(msg: mavlink.MAVLink_message, encoder: mavlink.MAVLink) -> bytes:
+    """msg as a frame from encoder's sender (signed if it signs), advancing its sequence
+    number as `MAVLink.send` does; `msg.pack` alone leaves it where it is."""
+    frame = bytes(msg.pack(encoder))
+    encoder.seq = (encoder.seq + 1) % 256
+    return frame
+
+
 class FramePacker:
     """Frames of `message_class` from one sender; the sequence number is `encoder.seq`,
     advanced per frame as pymavlink's `MAVLink.send` does."""
