@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from firmware_stub.config import ConfigError
 from firmware_stub.hil import CONTROLLER_COMPID, CONTROLLER_SYSID, LockstepController
 from firmware_stub.link import busy_wait
+from uuv_hil.transport.packer import pack_message
 from uuv_hil.transport.udp import warn_if_every_interface
 
 DEFAULT_EXTERNAL_CONNECTION = "udpin:127.0.0.1:14560"
@@ -50,7 +51,8 @@ class InProcessLink:
         """Parse the datagram on its own (a corrupted one must not swallow the next) and
         queue the controller's replies."""
         for msg in frame_parser().parse_buffer(frame) or []:
-            self._outbox += [reply.pack(self._encoder) for reply in self.controller.receive(msg)]
+            replies = self.controller.receive(msg)
+            self._outbox += [pack_message(reply, self._encoder) for reply in replies]
 
     def receive(self, timeout_s: float) -> bytes | None:
         if not self._outbox:
