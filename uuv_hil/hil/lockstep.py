@@ -212,10 +212,7 @@ class LockstepSession:
             frames.append(pack_message(self._heartbeat(), self._encoder))
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
         frames += self._tick_packer.pack(state, time_usec)
-        tick_datagram = b"".join(frames)  # one datagram: a tick arrives whole or not at all
-        self.link.send(tick_datagram)
-        for frame in frames:
-            self._log("from_vehicle", frame)
+        self._send_tick(frames)
         if self.idle is not None:
             self.idle()
         deadline = self.clock() + self.options.timeout_s
@@ -227,9 +224,7 @@ class LockstepSession:
             if data is None:
                 if self.link.lossless or remaining <= 0 or sent > self._max_retransmissions:
                     raise LockstepError(self._missing(tick, time_usec, sent), self.time_s)
-                self.link.send(tick_datagram)  # lost on the way, or its answer was
-                for frame in frames:
-                    self._log("from_vehicle", frame)
+                self._send_tick(frames)  # lost on the way, or its answer was
                 self.retransmissions += 1
                 self.ticks_retransmitted += sent == 1
                 sent += 1
@@ -335,6 +330,13 @@ class LockstepSession:
         """COMMAND_ACK: command, result, progress 0, result_param2 0, to the sender."""
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         return mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0, *sender)
+
+    def _send_tick(self, frames: list[bytes]) -> None:
+        """The tick's frames in one datagram (a tick arrives whole or not at all), then
+        logged: the controller starts on its answer before the log is written."""
+        self.link.send(b"".join(frames))
+        for frame in frames:
+            self._log("from_vehicle", frame)
 
     def _send(self, msg: Message) -> None:
         frame = pack_message(msg, self._encoder)
