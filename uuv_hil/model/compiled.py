@@ -78,6 +78,25 @@ def _subtract_coriolis(P: np.ndarray, row: int, v: np.ndarray, out: np.ndarray) 
 
 
 @numba.njit(cache=True, inline="always")
+def _rotation(
+    x: np.ndarray,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """R_b^n(q) of the state's quaternion, row by row: r00, r01, ..., r22 (Fossen 2011 eq. 2.72)."""
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qz * qw),
+        2.0 * (qx * qz + qy * qw),
+        2.0 * (qx * qy + qz * qw),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qx * qw),
+        2.0 * (qx * qz - qy * qw),
+        2.0 * (qy * qz + qx * qw),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
+@numba.njit(cache=True, inline="always")
 def _body_forces(
     x: np.ndarray, tau: np.ndarray, v_c: np.ndarray, P: np.ndarray, F: np.ndarray
 ) -> None:
@@ -86,17 +105,7 @@ def _body_forces(
 
     F is (_FORCE_ROWS, 6) so that a stage of RK4 allocates nothing.
     """
-    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
-    # Columns of R_b^n(q) = rows of R^T: what NED vectors look like in the body.
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r10 = 2.0 * (qx * qy + qz * qw)
-    r20 = 2.0 * (qx * qz - qy * qw)
-    r01 = 2.0 * (qx * qy - qz * qw)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r21 = 2.0 * (qy * qz + qx * qw)
-    r02 = 2.0 * (qx * qz + qy * qw)
-    r12 = 2.0 * (qy * qz - qx * qw)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(x)
     nu = x[7:13]
     nu_r = F[_NU_R]
     nu_r[0] = x[7] - (r00 * v_c[0] + r10 * v_c[1] + r20 * v_c[2])
@@ -153,13 +162,11 @@ def _derivative(
     """
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
     u, v, w, p, q, r = x[7], x[8], x[9], x[10], x[11], x[12]
-    # p_dot = R_b^n(q) nu_1 (Fossen 2011 eq. 2.72)
-    out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * u + 2.0 * (qx * qy - qz * qw) * v
-    out[0] += 2.0 * (qx * qz + qy * qw) * w
-    out[1] = 2.0 * (qx * qy + qz * qw) * u + (1.0 - 2.0 * (qx * qx + qz * qz)) * v
-    out[1] += 2.0 * (qy * qz - qx * qw) * w
-    out[2] = 2.0 * (qx * qz - qy * qw) * u + 2.0 * (qy * qz + qx * qw) * v
-    out[2] += (1.0 - 2.0 * (qx * qx + qy * qy)) * w
+    # p_dot = R_b^n(q) nu_1
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(x)
+    out[0] = r00 * u + r01 * v + r02 * w
+    out[1] = r10 * u + r11 * v + r12 * w
+    out[2] = r20 * u + r21 * v + r22 * w
     # q_dot = T_q(q) omega (Fossen 2011 eq. 2.78)
     out[3] = 0.5 * (-qx * p - qy * q - qz * r)
     out[4] = 0.5 * (qw * p - qz * q + qy * r)
