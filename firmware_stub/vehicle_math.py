@@ -53,10 +53,15 @@ def mat_t_vec(A: Mat3, x: Sequence[float]) -> Vec3:
     return mat_vec(tuple(zip(*A, strict=True)), x)  # type: ignore[arg-type]
 
 
+def _finite_or_nan(*angles: float) -> tuple[float, ...]:
+    """The angles, or all NaN if one is not finite: math.cos raises on +-inf where numpy gave
+    NaN, and a broken state must give NaN rows, not stop the controller loop."""
+    return angles if math.isfinite(sum(angles)) else (math.nan,) * len(angles)
+
+
 def rotation_rows(phi: float, theta: float, psi: float) -> Mat3:
     """R_b^n = Rz(psi) Ry(theta) Rx(phi), body FRD to NED (thesis eq. 4.9), as rows of floats."""
-    if not math.isfinite(phi + theta + psi):  # math.cos raises on +-inf, numpy gave NaN
-        phi = theta = psi = math.nan
+    phi, theta, psi = _finite_or_nan(phi, theta, psi)
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     cpsi, spsi = math.cos(psi), math.sin(psi)
@@ -74,8 +79,7 @@ def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
 
 def euler_rate_rows(phi: float, theta: float) -> Mat3:
     """T(Theta) with Theta_dot = T omega (thesis eq. 4.21); singular at theta = +-90 deg."""
-    if not math.isfinite(phi + theta):  # math.cos raises on +-inf, numpy gave NaN
-        phi = theta = math.nan
+    phi, theta = _finite_or_nan(phi, theta)
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, tth = math.cos(theta), math.tan(theta)
     return ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
@@ -91,8 +95,7 @@ def euler_rate_inverse_rows(phi: float, theta: float) -> Mat3:
 
     Unlike T it is finite at theta = +-90 deg; there T^-1 is singular instead.
     """
-    if not math.isfinite(phi + theta):  # math.cos raises on +-inf, numpy gave NaN
-        phi = theta = math.nan
+    phi, theta = _finite_or_nan(phi, theta)
     cphi, sphi = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     return ((1.0, 0.0, -sth), (0.0, cphi, cth * sphi), (0.0, -sphi, cth * cphi))
