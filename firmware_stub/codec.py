@@ -21,10 +21,12 @@ Numpy and pymavlink only, so the controller on the Pi, the lockstep simulator
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from pymavlink.generator.mavcrc import x25crc
 
 from firmware_stub.control_law import Demand
 from firmware_stub.vehicle import Vehicle
@@ -153,3 +155,139 @@ def decode_controls(controls: Sequence[float], flags: int, vehicle: Vehicle) -> 
 def decode_demand(msg: Message, vehicle: Vehicle) -> Demand:
     """What a HIL_ACTUATOR_CONTROLS demands (the inverse of `encode_demand`)."""
     return decode_controls(msg.controls, msg.flags, vehicle)
+
+
+# ---------------------------------------------------------------- frames without pymavlink's parser
+# pymavlink builds, packs and parses frames in Python: about 15 us a frame to pack, 25 to parse.
+# The lockstep tick's frames are packed (`FramePacker`) and decoded (`decode_frames`) here in a
+# few struct calls instead, to the same bytes and the same message objects
+# (tests/test_frame_packer.py, tests/test_fast_decode.py); anything else goes through pymavlink.
+
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, msgid 24 bit
+_CRC = struct.Struct("<H")
+_HEADER_LEN = 10  # MAVLink 2
+_FRAME_MIN = _HEADER_LEN + 2  # header and CRC around an empty payload
+
+
+def pack_message(msg: Message, encoder: mavlink.MAVLink) -> bytes:
+    """msg as a frame from encoder's sender (signed if it signs), advancing its sequence
+    number as `MAVLink.send` does; `msg.pack` alone leaves it where it is."""
+    frame = bytes(msg.pack(encoder))
+    encoder.seq = (encoder.seq + 1) % 256
+    return frame
+
+
+class FramePacker:
+    """Frames of `message_class` from one sender; the sequence number is `encoder.seq`,
+    advanced per frame as pymavlink's `MAVLink.send` does. The payload's layout, id and CRC
+    extra are pymavlink's own message class's. Unsigned frames only: a signed link packs
+    through pymavlink, which signs."""
+
+    def __init__(self, message_class: type[Message], encoder: mavlink.MAVLink):
+        if encoder.signing.sign_outgoing:
+            raise ValueError("FramePacker writes unsigned frames; pack signed ones with pymavlink")
+        self.payload = message_class.unpacker
+        self.msgid = message_class.id
+        self.crc_extra = bytes([message_class.crc_extra])
+        self.encoder = encoder
+
+    def pack(self, *values: float) -> bytes:
+        """One frame from the payload values in wire order (pymavlink's `ordered_fieldnames`,
+        arrays flattened), trailing zero bytes trimmed as MAVLink 2 requires."""
+        payload = self.payload.pack(*values).rstrip(b"\0") or b"\0"
+        encoder = self.encoder
+        header = _HEADER.pack(
+            mavlink.PROTOCOL_MARKER_V2,
+            len(payload),
+            0,
+            0,
+            encoder.seq,
+            encoder.srcSystem,
+            encoder.srcComponent,
+            self.msgid & 0xFFFF,
+            self.msgid >> 16,
+        )
+        encoder.seq = (encoder.seq + 1) % 256
+        body = header + payload
+        return body + _CRC.pack(x25crc(body[1:] + self.crc_extra).crc)
+
+
+class _Layout:
+    """How pymavlink's `MAVLink.decode` builds one message class from its payload: the
+    wire-order values regrouped into the constructor's arguments, arrays as lists."""
+
+    def __init__(self, message_class: type[Message]) -> None:
+        if any(kind.startswith("char") for kind in message_class.fieldtypes):
+            raise ValueError(f"{message_class.msgname}: strings are decoded by pymavlink")
+        lengths = message_class.lengths
+        starts = [sum(lengths[:i]) for i in range(len(lengths))]
+        self.message_class = message_class
+        self.unpack = message_class.unpacker.unpack
+        self.size = message_class.unpacker.size
+        self.crc_extra = bytes([message_class.crc_extra])
+        self.arguments = tuple((starts[o], lengths[o]) for o in message_class.orders)
+
+    def message(self, payload: bytes) -> Message:
+        """The message of a payload, trailing zeros trimmed (at most `size` bytes)."""
+        values = self.unpack(payload + bytes(self.size - len(payload)))
+        return self.message_class(
+            *[values[i] if n == 1 else list(values[i : i + n]) for i, n in self.arguments]
+        )
+
+
+# The messages of a lockstep tick, both ways (docs/lockstep.md).
+_FAST = {
+    cls.id: _Layout(cls)
+    for cls in (
+        mavlink.MAVLink_heartbeat_message,
+        mavlink.MAVLink_local_position_ned_message,
+        mavlink.MAVLink_hil_state_quaternion_message,
+        mavlink.MAVLink_hil_actuator_controls_message,
+    )
+}
+
+
+def decode_frames(data: bytes) -> list[Message] | None:
+    """The frames of one datagram as pymavlink's `MAVLink.decode` makes them, when every one
+    is a whole unsigned MAVLink 2 frame of a lockstep tick's messages with a good CRC;
+    otherwise None, and the caller's pymavlink parser takes the datagram (BAD_DATA, signed
+    frames and signing refusals, MAVLink 1, other messages, broken frames)."""
+    msgs = []
+    start, end = 0, len(data)
+    while start < end:
+        if end - start < _FRAME_MIN or data[start] != mavlink.PROTOCOL_MARKER_V2:
+            return None
+        _, length, incompat, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(
+            data, start
+        )
+        msgid = id_low | id_high << 16
+        layout = _FAST.get(msgid)
+        crc_at = start + _HEADER_LEN + length
+        if incompat or layout is None or length > layout.size or crc_at + 2 > end:
+            return None
+        (crc,) = _CRC.unpack_from(data, crc_at)
+        if x25crc(data[start + 1 : crc_at] + layout.crc_extra).crc != crc:
+            return None
+        msg = layout.message(data[start + _HEADER_LEN : crc_at])
+        msgbuf = bytearray(data[start : crc_at + 2])
+        msg._msgbuf = msgbuf
+        msg._payload = msgbuf[6:-2]  # sic: pymavlink's offset, a MAVLink 1 header's length
+        msg._crc = crc
+        msg._header = mavlink.MAVLink_header(msgid, 0, compat, length, seq, sysid, compid)
+        msgs.append(msg)
+        start = crc_at + 2
+    return msgs or None
+
+
+def decode_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Message] | None:
+    """`decode_frames` on behalf of a pymavlink parser, its counters advanced as its own
+    parsing would; None when the parser must parse data itself (it signs, has a callback, or
+    holds bytes of earlier data, or `decode_frames` declines)."""
+    if parser.signing.secret_key is not None or parser.callback is not None or parser.buf_len():
+        return None
+    msgs = decode_frames(data)
+    if msgs is not None:
+        parser.total_bytes_received += len(data)
+        parser.total_packets_received += len(msgs)
+        parser.have_prefix_error = False
+    return msgs

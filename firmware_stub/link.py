@@ -22,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire proto
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import CONTROLLER_COMPID, CONTROLLER_SYSID
+from firmware_stub.codec import CONTROLLER_COMPID, CONTROLLER_SYSID, decode_datagram
 from firmware_stub.hil import (
     arm_command,
     command_long,
@@ -155,19 +155,23 @@ class VehicleLink:
         pymavlink parses a UDP link as one byte stream; a datagram only ever holds whole
         frames, so bytes left over once a datagram's frames are parsed are a broken frame.
         They are dropped before the next datagram is parsed, so that they cannot swallow it.
+        A lockstep tick's frames are decoded without pymavlink's parser (`decode_datagram`).
         """
         master = self.master
         if master.first_byte:
             master.auto_mavlink_version(datagram)
         parser = master.mav
-        msgs = []
-        msg = parser.parse_char(datagram)
-        while msg is not None:
+        msgs = decode_datagram(parser, datagram)
+        if msgs is None:
+            msgs = []
+            msg = parser.parse_char(datagram)
+            while msg is not None:
+                msgs.append(msg)
+                msg = parser.parse_char(b"") if parser.buf_len() > 0 else None
+            if parser.buf_len() > 0:
+                self._drop_partial_frame()
+        for msg in msgs:
             master.post_message(msg)
-            msgs.append(msg)
-            msg = parser.parse_char(b"") if parser.buf_len() > 0 else None
-        if parser.buf_len() > 0:
-            self._drop_partial_frame()
         return msgs
 
     def _drop_partial_frame(self) -> None:

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from firmware_stub.codec import FramePacker, pack_message
 from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, sign
 from firmware_stub.vehicle import load_vehicle
 from tests.conftest import VEHICLES
 from uuv_hil.hil.lockstep import TickPacker, state_messages
 from uuv_hil.model.plant import Plant
 from uuv_hil.transport.link import frame_parser
-from uuv_hil.transport.packer import FramePacker, pack_message
 
 
 def _random_states(n: int) -> list:

@@ -25,9 +25,12 @@ from firmware_stub.codec import (
     MODE_MANUAL,
     VEHICLE_COMPID,
     VEHICLE_SYSID,
+    FramePacker,
     decode_demand,
+    decode_frames,
     hil_state_fields,
     hil_state_message,
+    pack_message,
 )
 from firmware_stub.control_law import Demand
 from firmware_stub.signing import SIGNATURE_REFUSED, SigningKey, describe_refused, new_signing, sign
@@ -37,7 +40,6 @@ from uuv_hil.model.plant import VehicleState
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.faults import FaultyLink, LinkFaults
 from uuv_hil.transport.link import Link, frame_parser
-from uuv_hil.transport.packer import FramePacker, pack_message
 
 Message = mavlink.MAVLink_message
 DEFAULT_TIMEOUT_S = 5.0
@@ -273,8 +275,11 @@ class LockstepSession:
         self._log("to_vehicle", data)
         answers = []
         # Each datagram on its own parser: a corrupted length byte drops its own datagram,
-        # never swallows the next.
-        for msg in frame_parser(self._signing).parse_buffer(data) or []:
+        # never swallows the next. An unsigned tick's answer needs none (`decode_frames`).
+        msgs = decode_frames(data) if self._signing is None else None
+        if msgs is None:
+            msgs = frame_parser(self._signing).parse_buffer(data) or []
+        for msg in msgs:
             kind = msg.get_type()
             if kind == "HIL_ACTUATOR_CONTROLS":
                 answers.append(msg)

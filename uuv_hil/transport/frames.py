@@ -21,10 +21,9 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import VEHICLE_COMPID, VEHICLE_SYSID
+from firmware_stub.codec import VEHICLE_COMPID, VEHICLE_SYSID, pack_message
 from firmware_stub.signing import SigningKey, new_signing, sign
 from uuv_hil.transport.link import Link, frame_parser
-from uuv_hil.transport.packer import pack_message
 
 FrameHook = Callable[[str, bytes, float], None]
 TO_VEHICLE, FROM_VEHICLE = "to_vehicle", "from_vehicle"

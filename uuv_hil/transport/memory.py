@@ -12,9 +12,8 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import CONTROLLER_COMPID, CONTROLLER_SYSID
+from firmware_stub.codec import CONTROLLER_COMPID, CONTROLLER_SYSID, pack_message
 from uuv_hil.transport.link import frame_parser
-from uuv_hil.transport.packer import pack_message
 
 Message = mavlink.MAVLink_message
 
