@@ -54,9 +54,17 @@ FLAG_WRENCH = 2  # controls[0:6] are tau / WRENCH_FULL_SCALE, not thruster deman
 WRENCH_FULL_SCALE = np.array([1e4, 1e4, 1e4, 1e4, 1e4, 1e4])  # N (X Y Z), N m (K M N)
 
 
+INT16_MIN, INT16_MAX = -32768, 32767
+
+
 def int16(value: float) -> int:
     """value rounded and clamped to int16 (plain ints: np.clip costs ~5 us a call)."""
-    return min(max(round(value), -32768), 32767)
+    return min(max(round(value), INT16_MIN), INT16_MAX)
+
+
+def int16s(values: Sequence[float], scale: float) -> list[int]:
+    """`int16(v * scale)` of each value, in one comprehension (the tick packs six)."""
+    return [min(max(round(v * scale), INT16_MIN), INT16_MAX) for v in values]
 
 
 def lat_lon_from_ned(
@@ -103,10 +111,10 @@ def hil_state_fields(
         round(lat * 1e7),
         round(lon * 1e7),
         round((surface_alt_m - position_ned[2]) * 1000),
-        *(int16(v * 100) for v in velocity_ned),
+        *int16s(velocity_ned, 100),
         0,  # ind_airspeed
         0,  # true_airspeed
-        *(int16(a * MG_PER_M_S2) for a in accel_m_s2),
+        *int16s(accel_m_s2, MG_PER_M_S2),
     )
 
 

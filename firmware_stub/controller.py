@@ -17,9 +17,10 @@ With `kinematics="thesis"` (the plant integrating eta_dot = nu, thesis eq. 5.38)
 eq. 5.53 per DOF exactly as the thesis writes it: eta_dot = nu and nu_dot_d = a, no frame
 change, so each DOF is driven on its own whatever the attitude.
 
-This runs every control tick, so the 3-vector frame changes use plain floats (R and T as rows,
-T^-1 in closed form instead of a linear solve), where numpy's per-call cost would exceed the
-arithmetic; the six-DOF law itself stays in numpy.
+This runs every control tick, on lockstep's critical path, so it is plain floats (R and T as
+rows, T^-1 in closed form instead of a linear solve), where numpy's per-call cost would exceed
+the arithmetic; only L^+ tau stays in numpy (its BLAS rounds differently from floats). Every
+elementwise step is the numpy expression's, in its order: the results are numpy's bit for bit.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from firmware_stub.vehicle_math import (
     restoring_force_terms,
     rotation_rows,
     thruster_allocation,
-    wrap_angle,
+    wrap_angle_float,
 )
 
 
@@ -84,7 +85,10 @@ class PDController:
             raise ValueError("k1 and k2 must be positive (A - BK Hurwitz, eq. 5.48)")
         self.saturate = saturate
         self.m = np.diag(vehicle.M_RB + vehicle.M_A)  # m_x of eq. 5.53, added mass included
-        # per-tick constants as plain floats: float arithmetic beats numpy on 3-vectors
+        # per-tick constants as plain floats: float arithmetic beats numpy on 3- and 6-vectors
+        self._k1, self._k2, self._m = self.k1.tolist(), self.k2.tolist(), self.m.tolist()
+        self._d_lin = vehicle.damping_linear.tolist()
+        self._d_quad = vehicle.damping_quadratic.tolist()
         self._r_G = vehicle.r_G_m.tolist()
         self._r_B = vehicle.r_B_m.tolist()
 
@@ -101,35 +105,53 @@ class PDController:
         (restoring force included) is 0, so no thruster pushes along it (the body axis
         of that DOF; the same for a vehicle near level). None: all six active.
         """
-        eta = np.asarray(eta, dtype=float)
-        nu = np.asarray(nu, dtype=float)
-        phi, theta, psi = eta[3:].tolist()
-        nu1, omega = nu[:3].tolist(), nu[3:].tolist()
+        eta_rows = np.asarray(eta, dtype=float).tolist()
+        nu_rows = np.asarray(nu, dtype=float).tolist()
+        phi, theta, psi = eta_rows[3:]
+        nu1, omega = nu_rows[:3], nu_rows[3:]
         R = rotation_rows(phi, theta, psi)
         if self.thesis_kinematics:
-            eta_dot = nu
+            eta_dot = nu_rows
         else:
-            eta_dot = np.array([*mat_vec(R, nu1), *mat_vec(euler_rate_rows(phi, theta), omega)])
-        error = eta - reference.eta
-        error[3:] = wrap_angle(error[3:])
-        error_dot = eta_dot - reference.eta_dot
-        a = reference.eta_ddot - self.k1 * error - self.k2 * error_dot
+            eta_dot = [*mat_vec(R, nu1), *mat_vec(euler_rate_rows(phi, theta), omega)]
+        error = [x - r for x, r in zip(eta_rows, reference.eta.tolist(), strict=True)]
+        error[3:] = [wrap_angle_float(e) for e in error[3:]]
+        # a = eta_r_ddot - k1 e - k2 e_dot, e_dot = eta_dot - eta_r_dot
+        a = [
+            r_ddot - k1 * e - k2 * (x_dot - r_dot)
+            for r_ddot, k1, e, k2, x_dot, r_dot in zip(
+                reference.eta_ddot.tolist(),
+                self._k1,
+                error,
+                self._k2,
+                eta_dot,
+                reference.eta_dot.tolist(),
+                strict=True,
+            )
+        ]
         if self.thesis_kinematics:
             nu_dot_d = a
         else:
-            a_rows = a.tolist()
-            nu1_dot = _minus(mat_t_vec(R, a_rows[:3]), cross3(omega, nu1))
-            omega_dot = mat_vec(euler_rate_inverse_rows(phi, theta), a_rows[3:])
-            nu_dot_d = np.array([*nu1_dot, *omega_dot])
+            nu1_dot = _minus(mat_t_vec(R, a[:3]), cross3(omega, nu1))
+            nu_dot_d = [*nu1_dot, *mat_vec(euler_rate_inverse_rows(phi, theta), a[3:])]
         v = self.vehicle
-        damping = (v.damping_linear + v.damping_quadratic * np.abs(nu)) * nu
-        g = np.array(restoring_force_terms(R[2], v.weight_n, v.buoyancy_n, self._r_G, self._r_B))
-        wrench = self.m * nu_dot_d + damping + g
+        g = restoring_force_terms(R[2], v.weight_n, v.buoyancy_n, self._r_G, self._r_B)
+        # tau = M nu_dot_d + D(nu) nu + g(eta), D(nu) = diag(d_lin + d_quad |nu|)
+        wrench_rows = [
+            m * n_dot + (d_lin + d_quad * abs(n)) * n + g_i
+            for m, n_dot, d_lin, d_quad, n, g_i in zip(
+                self._m, nu_dot_d, self._d_lin, self._d_quad, nu_rows, g, strict=True
+            )
+        ]
         if active is not None:
-            wrench, g = np.where(active, wrench, 0.0), np.where(active, g, 0.0)
+            on = np.asarray(active).tolist()
+            wrench_rows = [w if a_i else 0.0 for w, a_i in zip(wrench_rows, on, strict=True)]
+            g = [g_i if a_i else 0.0 for g_i, a_i in zip(g, on, strict=True)]
+        wrench = np.array(wrench_rows)
         thrust = thruster_allocation(v.L_pinv, wrench)
         if self.saturate:
-            thrust = scale_into_limits(v, g, thrust)
+            thrust = scale_into_limits(v, np.array(g), thrust)
+        error = np.array(error)
         return ControlOutput(wrench=wrench, thrust_n=thrust, error=error)
 
 
@@ -147,11 +169,13 @@ def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> 
     the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
     """
     low, high = -vehicle.thrust_curve.max_reverse_n, vehicle.thrust_curve.max_forward_n
-    hold = np.minimum(np.maximum(vehicle.L_pinv @ g, low), high)
-    correction = thrust_n - hold
+    # max before min as np.minimum(np.maximum(...)): NaN stays NaN
+    hold = [min(max(h, low), high) for h in (vehicle.L_pinv @ g).tolist()]
+    correction = [u - h for u, h in zip(thrust_n.tolist(), hold, strict=True)]
     scale = 1.0
-    for h, c in zip(hold.tolist(), correction.tolist(), strict=True):
+    for h, c in zip(hold, correction, strict=True):
         # the s at which this thruster reaches the limit it heads for
         reach = (high - h) / c if c > 0 else (low - h) / c if c < 0 else 1.0
         scale = min(scale, reach)
-    return hold + max(scale, 0.0) * correction
+    scale = max(scale, 0.0)
+    return np.array([h + scale * c for h, c in zip(hold, correction, strict=True)])

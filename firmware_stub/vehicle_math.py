@@ -111,6 +111,12 @@ def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def wrap_angle_float(angle: float) -> float:
+    """`wrap_angle` of one float, bit for bit (Python's % is numpy's remainder), ten times
+    cheaper than numpy on one angle."""
+    return (angle + math.pi) % math.tau - math.pi
+
+
 def allocation_matrix(positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Thrust configuration matrix L (6 x n), tau = L f (thesis eq. 4.48-4.50).
 

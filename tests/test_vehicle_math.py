@@ -19,6 +19,8 @@ from firmware_stub.vehicle_math import (
     rotation_matrix,
     saturate_thrust,
     thruster_allocation,
+    wrap_angle,
+    wrap_angle_float,
 )
 from tests.conftest import VEHICLES
 from uuv_hil.model.kinematics import quaternion_from_euler, rotation_from_quaternion
@@ -108,3 +110,13 @@ def test_cross_matches_numpy(a: list[float], b: list[float]) -> None:
     np.testing.assert_allclose(
         cross(np.array(a), np.array(b)), np.cross(a, b), rtol=1e-12, atol=1e-9
     )
+
+
+def test_wrap_angle_float_is_wrap_angle_bit_for_bit() -> None:
+    """The controller's float path must not move a bit of the thesis runs."""
+    rng = np.random.default_rng(7)
+    specials = [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 1e-320, math.inf, math.nan]
+    angles = [*rng.normal(0.0, 4.0, 5000), *rng.normal(0.0, 1e6, 500), *specials]
+    with np.errstate(invalid="ignore"):
+        expected = wrap_angle(np.array(angles))
+    assert np.array([wrap_angle_float(a) for a in angles]).tobytes() == expected.tobytes()
