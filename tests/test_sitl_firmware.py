@@ -155,7 +155,7 @@ def test_real_ardusub_takes_the_floating_vehicle_down_to_1m_in_alt_hold_determin
     assert np.all(np.abs(holding - (z_float + 1.0)) < 0.1), (holding.min(), holding.max())
     assert abs(pilot.depth_m - holding[-1]) < 0.1  # the firmware sees the depth we report
     assert physics.resends == 0 and flown == 30 * 400
-    replay = JsonPhysics(vehicle, make_plant, setup.rate_hz)
+    replay = JsonPhysics(vehicle, make_plant, setup.rate_hz, lead_frames=int(setup.pipeline))
     assert all(replay.answer(packet) == reply for packet, reply in exchanges)
     assert len({pwm for packet, _ in exchanges for pwm in packet.pwm_us[:6]}) > 50
 

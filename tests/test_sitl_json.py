@@ -56,8 +56,10 @@ def read_reply(data: bytes) -> dict:
     return json.loads(text)
 
 
-def physics(eta0=None) -> JsonPhysics:
-    return JsonPhysics(BLUEROV2, lambda dt: Plant(BLUEROV2, dt_s=dt, eta0=eta0), RATE_HZ)
+def physics(eta0=None, lead_frames: int = 0) -> JsonPhysics:
+    return JsonPhysics(
+        BLUEROV2, lambda dt: Plant(BLUEROV2, dt_s=dt, eta0=eta0), RATE_HZ, lead_frames=lead_frames
+    )
 
 
 NEUTRAL = [1500] * 16
@@ -79,7 +81,7 @@ def test_servo_packets_of_both_sizes_parse_and_junk_is_refused():
 
 def test_reply_at_rest_is_compact_json_with_gravity_and_home_pose():
     sim = physics(eta0=np.array([1.0, -2.0, 3.0, 0.0, 0.0, np.pi / 2]))
-    reply = read_reply(sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
+    reply = read_reply(*sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
     assert reply["timestamp"] == pytest.approx(1 / RATE_HZ, abs=1e-12)
     state = sim.plant.state()
     # Specific force: gravity up in body axes, plus the (tiny, buoyant) acceleration. The
@@ -103,7 +105,7 @@ def test_velocity_is_ned_and_rates_are_body():
         lambda dt: Plant(BLUEROV2, dt_s=dt, eta0=np.array([0, 0, 5, 0, 0, np.pi / 2]), nu0=nu0),
         RATE_HZ,
     )
-    reply = read_reply(sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
+    reply = read_reply(*sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
     north, east, _ = reply["velocity"]
     assert east == pytest.approx(sim.plant.state().nu[0], rel=0.02) and abs(north) < 0.05
     assert reply["imu"]["gyro"][2] == pytest.approx(sim.plant.state().nu[5], rel=FLOAT_DIGITS)
@@ -142,16 +144,42 @@ def test_resend_repeats_the_reply_and_a_restart_starts_a_new_dive():
     sim = physics(eta0=np.array([0, 0, 5.0, 0, 0, 0]))
     down = list(NEUTRAL)
     down[4] = down[5] = 1800
-    replies = [sim.answer(ServoPacket(400, n, tuple(down))) for n in range(100)]
-    again = sim.answer(ServoPacket(400, 99, tuple(down)))
+    replies = [reply for n in range(100) for reply in sim.answer(ServoPacket(400, n, tuple(down)))]
+    (again,) = sim.answer(ServoPacket(400, 99, tuple(down)))
     assert again == replies[-1] and sim.frames == 100 and sim.resends == 1
     stamps = [read_reply(r)["timestamp"] for r in replies]
     assert np.all(np.diff(stamps) > 0) and stamps[-1] == pytest.approx(100 / RATE_HZ)
     depth_before = sim.plant.state().eta[2]
-    fresh = read_reply(sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
+    fresh = read_reply(*sim.answer(ServoPacket(400, 0, tuple(NEUTRAL))))
     assert sim.resets == 1 and fresh["timestamp"] == pytest.approx(1 / RATE_HZ)
     assert fresh["position"][2] == pytest.approx(5.0, abs=1e-4)
     assert depth_before > 5.0 + 1e-2
+
+
+def test_pipelined_physics_is_exact_physics_one_frame_later():
+    """lead_frames 1: the first frame is answered twice, and the replies are byte for byte
+    those of exact physics fed each frame's PWM a frame late (PWM seeded, varying)."""
+    rng = np.random.default_rng(11)
+    pwms = [tuple(int(v) for v in rng.integers(1100, 1901, 16)) for _ in range(60)]
+    pipelined, exact = (physics(np.array([0, 0, 5.0, 0, 0, 0]), lead) for lead in (1, 0))
+    first = pipelined.answer(ServoPacket(400, 0, pwms[0]))
+    stamps = [read_reply(reply)["timestamp"] for reply in first]
+    assert stamps == pytest.approx([1 / RATE_HZ, 2 / RATE_HZ])
+    got = first + [
+        reply
+        for n, pwm in enumerate(pwms[1:], 1)
+        for reply in pipelined.answer(ServoPacket(400, n, pwm))
+    ]
+    late = [pwms[0], *pwms]  # frame n + 1 flies the PWM of packet n - 1
+    want = [reply for n, pwm in enumerate(late) for reply in exact.answer(ServoPacket(400, n, pwm))]
+    assert got == want and pipelined.frames == len(pwms) + 1
+    (again,) = pipelined.answer(ServoPacket(400, len(pwms) - 1, pwms[-1]))  # a resend
+    assert again == got[-1] and pipelined.resends == 1
+
+
+def test_lead_frames_is_zero_or_one():
+    with pytest.raises(ValueError, match="lead_frames"):
+        physics(lead_frames=2)
 
 
 class FakeFirmware:
@@ -199,6 +227,34 @@ def test_the_loop_answers_a_fake_firmware_over_udp_both_packet_sizes():
     assert stamps[frames // 2] == stamps[frames // 2 - 1]
     assert stamps[-1] == pytest.approx(frames / RATE_HZ)
     assert (sim.frames, sim.resends, loop.counts.bad_packets) == (frames, 1, 1)
+
+
+@pytest.mark.timeout(30)
+def test_pipelined_loop_has_each_reply_waiting_before_the_firmware_asks():
+    """Over UDP: once a packet is answered, the reply to the next one is already on its way,
+    so the firmware never waits on our physics."""
+    sim = physics(np.array([0, 0, 5.0, 0, 0, 0]), lead_frames=1)
+    sock = bind_json_port(free_udp_port())
+    loop = SitlLoop(sim, sock, busy_wait_s=0.0)
+    frames = 40
+    runner = threading.Thread(target=loop.run, args=(frames / RATE_HZ,))
+    runner.start()
+    fake = FakeFirmware(sock.getsockname()[1])
+    stamps = []
+    try:
+        for n in range(frames - 1):
+            fake.sock.send(packet16(n, NEUTRAL))
+            if n == 0:
+                stamps.append(read_reply(fake.sock.recv(4096))["timestamp"])
+            # the reply for packet n + 1, before it is sent: within 2 s of wall time
+            fake.sock.settimeout(2.0)
+            stamps.append(read_reply(fake.sock.recv(4096))["timestamp"])
+        runner.join(timeout=10)
+        assert not runner.is_alive()
+    finally:
+        fake.close()
+        sock.close()
+    assert stamps == pytest.approx([(n + 1) / RATE_HZ for n in range(frames)])
 
 
 def test_a_firmware_that_goes_silent_is_one_error():

@@ -113,6 +113,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="poll for each servo packet this long before sleeping "
         f"(default {DEFAULT_BUSY_WAIT_US:g}; 0 sleeps at once)",
     )
+    p.add_argument(
+        "--pipeline",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="send each frame's reply before the firmware asks, so our physics runs while "
+        "it computes: the PWM of a frame acts from the next one, one frame (2.5 ms at "
+        "400 Hz) of actuator latency (default); --no-pipeline applies it at once, and the "
+        "firmware waits for our physics every frame (about half the speed)",
+    )
     p.set_defaults(func=main)
 
 
@@ -164,6 +173,7 @@ def setup_from_args(args: argparse.Namespace, vehicle: Vehicle) -> SitlSetup:
         home=parse_home(args.home),
         instance=instance,
         busy_wait_s=checked_number("--busy-wait-us", args.busy_wait_us, float, 0.0, 1e6) * 1e-6,
+        pipeline=args.pipeline,
     )
 
 

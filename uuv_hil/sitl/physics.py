@@ -11,6 +11,14 @@ test drives it as the real one does. Per frame (ArduPilot `libraries/SITL/SIM_JS
   reply again, nothing advanced;
 - a lower frame_count (the firmware restarted): a new dive from the initial state at t = 0.
 
+Pipelined (`lead_frames = 1`, what `uuv-hil sitl` does unless told `--no-pipeline`), the
+reply to a frame goes out before the firmware asks for it: the first frame of a dive is
+answered twice (two frames advanced with its PWM), and every later frame's PWM drives the
+plant over the frame after it, whose reply is sent at once. The firmware then finds each
+reply waiting when it has sent its packet, and our physics runs while it computes: one
+frame (2.5 ms at 400 Hz) of actuator latency, well inside a thruster's own response, for
+the speed of two processes working side by side (docs/ardupilot-sitl.md has the figures).
+
 The physics step is the largest one no longer than `max_step_s` that divides the frame
 period of the dive's first packet, so a frame is a whole number of RK4 steps; the
 timestamp is the plant's own time (whole steps), which only grows within a dive.
@@ -57,13 +65,19 @@ class JsonPhysics:
         make_plant: PlantFactory,
         rate_hz: float = DEFAULT_RATE_HZ,
         max_step_s: float = 1e-3,
+        lead_frames: int = 0,
     ) -> None:
+        """lead_frames: 0 answers each frame with the plant advanced by its own PWM; 1
+        pipelines (module docstring)."""
+        if lead_frames not in (0, 1):
+            raise ValueError(f"lead_frames is 0 or 1, not {lead_frames}")
         if vehicle.n_thrusters > 32:
             raise ValueError(f"{vehicle.name}: {vehicle.n_thrusters} thrusters, SITL has 32")
         self.vehicle = vehicle
         self.make_plant = make_plant
         self.rate_hz = rate_hz
         self.step_s = physics_step(rate_hz, max_step_s)
+        self.lead_frames = lead_frames
         self._thrust = thrust_table(vehicle)
         self._n = vehicle.n_thrusters
         self.plant: Plant | None = None
@@ -80,29 +94,35 @@ class JsonPhysics:
         """Physics time of the last reply (the firmware's clock)."""
         return 0.0 if self.plant is None else self.plant.time_s
 
-    def answer(self, packet: ServoPacket) -> bytes:
-        """The reply to one servo packet (see the module docstring)."""
+    def answer(self, packet: ServoPacket) -> list[bytes]:
+        """The replies to send for one servo packet, in order (see the module docstring):
+        one, or two for the first frame of a pipelined dive."""
         count = packet.frame_count
         if count == self._last_count:
             self.resends += 1
-            return self._last_reply
+            return [self._last_reply]
         if self._last_count is not None and count < self._last_count:
             self.resets += 1
             self.plant = None
+        frames = 1
         if self.plant is None:
             self._start()
-        plant = self.plant
+            frames += self.lead_frames
         pwm = packet.pwm_us[: self._n]
         if pwm != self._pwm:
             if len(pwm) < self._n:
                 raise ValueError(f"{self._n} thrusters, servo packet has {len(pwm)} channels")
             self._pwm = pwm
-            plant.command_thrust(self._thrust[np.minimum(pwm, PWM_TABLE_MAX_US)])
-        plant.advance(1.0 / self.rate_hz)
-        self.frames += 1
+            self.plant.command_thrust(self._thrust[np.minimum(pwm, PWM_TABLE_MAX_US)])
         self._last_count = count
-        self._last_reply = reply_for(plant)
         self.last_packet = packet
+        return [self._advance() for _ in range(frames)]
+
+    def _advance(self) -> bytes:
+        """One frame of the plant with the present PWM, and its reply."""
+        self.plant.advance(1.0 / self.rate_hz)
+        self.frames += 1
+        self._last_reply = reply_for(self.plant)
         return self._last_reply
 
     @property

@@ -153,7 +153,8 @@ class SitlLoop:
                         sink.event(physics.time_s, "warning", f"JSON physics: {exc}")
                     continue
                 frames = physics.frames
-                self.sock.sendto(physics.answer(packet), sender)
+                for reply in physics.answer(packet):
+                    self.sock.sendto(reply, sender)
                 counts.packets += 1
                 last_packet = time.monotonic()
                 # Off the critical path: the firmware is computing its next frame.
@@ -254,6 +255,7 @@ class SitlSetup:
     home: str = DEFAULT_HOME
     instance: int | None = None
     busy_wait_s: float = DEFAULT_BUSY_WAIT_US * 1e-6
+    pipeline: bool = True  # our physics runs while the firmware computes (sitl.physics)
 
     def firmware_params(self) -> dict[str, float]:
         """Our parameters on top of the defaults files: the vehicle's frame, then the caller's."""
@@ -278,7 +280,9 @@ class SitlSession:
         caller's clients (an external controller's link), served but left open."""
         params = setup.firmware_params()
         self.setup = setup
-        self.physics = JsonPhysics(setup.vehicle, make_plant, setup.rate_hz, setup.max_step_s)
+        self.physics = JsonPhysics(
+            setup.vehicle, make_plant, setup.rate_hz, setup.max_step_s, int(setup.pipeline)
+        )
         self.firmware: ArduSubProcess | None = None
         self.tap: MavlinkTap | None = None
         if setup.binary is None:
