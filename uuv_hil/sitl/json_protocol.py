@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 MAGIC_16, MAGIC_32 = 18458, 29569
 _HEADER = struct.Struct("<HHI")
@@ -23,15 +23,17 @@ _PACKETS = {
     MAGIC_16: struct.Struct("<HHI16H"),
     MAGIC_32: struct.Struct("<HHI32H"),
 }
-# Reply fields (SIM_JSON.cpp keytable): timestamp (s), imu.gyro (rad/s, body),
-# imu.accel_body (m/s^2, body specific force), position (m, NED from home), velocity
-# (m/s, NED), quaternion ([w, x, y, z], body -> NED). The timestamp and position are
-# doubles there: `%r`, the shortest text that reads back to the same double. The rest are
-# floats (`sscanf("%f")`): nine significant digits name every float, at a third of the
-# cost of `%r` (the reply is on the lockstep's critical path).
+# Reply fields (SIM_JSON.cpp keytable): timestamp (s), position (m, NED from home),
+# velocity (m/s, NED), quaternion ([w, x, y, z], body -> NED), imu.gyro (rad/s, body),
+# imu.accel_body (m/s^2, body specific force). The parser looks each key up by name, so
+# the order is free: this one is `navigation_compiled`'s, filled without a reshuffle. The
+# timestamp and position are doubles there: `%r`, the shortest text that reads back to the
+# same double. The rest are floats (`sscanf("%f")`): nine significant digits name every
+# float, at a third of the cost of `%r` (the reply is on the lockstep's critical path).
 _REPLY = (
-    '\n{"timestamp":%r,"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]},'
-    '"position":[%r,%r,%r],"velocity":[%.9g,%.9g,%.9g],"quaternion":[%.9g,%.9g,%.9g,%.9g]}\n'
+    '\n{"timestamp":%r,"position":[%r,%r,%r],"velocity":[%.9g,%.9g,%.9g],'
+    '"quaternion":[%.9g,%.9g,%.9g,%.9g],'
+    '"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]}}\n'
 )
 
 
@@ -39,9 +41,10 @@ class ProtocolError(ValueError):
     """A datagram that is not a servo packet (wrong size or magic)."""
 
 
-@dataclass(frozen=True)
-class ServoPacket:
-    """One frame from the firmware: its rate, its number and the PWM (us) of every channel."""
+class ServoPacket(NamedTuple):
+    """One frame from the firmware: its rate, its number and the PWM (us) of every channel.
+
+    A NamedTuple: one is made per frame, and it is the cheapest record to build."""
 
     frame_rate_hz: int
     frame_count: int
@@ -58,21 +61,16 @@ def parse_servo_packet(data: bytes) -> ServoPacket:
         raise ProtocolError(f"magic {magic} is neither {MAGIC_16} nor {MAGIC_32}")
     if len(data) != layout.size:
         raise ProtocolError(f"magic {magic} packet has {len(data)} bytes, expected {layout.size}")
-    _, rate, count, *pwm = layout.unpack(data)
-    return ServoPacket(rate, count, tuple(pwm))
+    values = layout.unpack(data)
+    return ServoPacket(values[1], values[2], values[3:])
 
 
-def encode_reply(
-    timestamp_s: float,
-    gyro: Sequence[float],
-    accel_body: Sequence[float],
-    position_ned: Sequence[float],
-    velocity_ned: Sequence[float],
-    quaternion: Sequence[float],
-) -> bytes:
+def encode_reply(timestamp_s: float, navigation: Sequence[float]) -> bytes:
     """The reply to one frame, compact JSON framed by newlines (what SIM_JSON.cpp parses).
 
-    Plain Python floats (`ndarray.tolist()`): numpy scalars would print as np.float64(...).
+    navigation: NED position (m) and velocity (m/s), quaternion [w, x, y, z], body rates
+    (rad/s) and body specific force (m/s^2), 16 values in that order
+    (`uuv_hil.model.compiled.navigation_compiled`), plain Python floats
+    (`ndarray.tolist()`): numpy scalars would print as np.float64(...).
     """
-    values = (timestamp_s, *gyro, *accel_body, *position_ned, *velocity_ned, *quaternion)
-    return (_REPLY % values).encode()
+    return (_REPLY % (timestamp_s, *navigation)).encode()

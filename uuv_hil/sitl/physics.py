@@ -148,7 +148,5 @@ class JsonPhysics:
 def reply_for(plant: Plant) -> bytes:
     """The JSON reply for the plant now: its time, body specific force with gravity, body
     rates, NED position from home and NED velocity, the body -> NED quaternion."""
-    nav = navigation_compiled(
-        plant.x, plant.packed_params, plant.nu_dot(), STANDARD_GRAVITY
-    ).tolist()
-    return encode_reply(plant.time_s, nav[10:13], nav[13:16], nav[0:3], nav[3:6], nav[6:10])
+    nav = navigation_compiled(plant.x, plant.packed_params, plant.nu_dot(), STANDARD_GRAVITY)
+    return encode_reply(plant.time_s, nav.tolist())

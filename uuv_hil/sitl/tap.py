@@ -29,6 +29,8 @@ class MavlinkTap:
         """links are the tap's to close; borrowed ones (a caller's) are served, not closed."""
         self.links = [*links, *borrowed]
         self._owned = links
+        # Whether a client link has no socket (a pilot in this process): pump every frame.
+        self.in_process = len(self._client_links()) < len(self.links)
         self.on_frame = on_frame
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
@@ -44,11 +46,6 @@ class MavlinkTap:
     def filenos(self) -> list[int]:
         """Every socket the tap reads (to wait on together with the physics socket)."""
         return [self._sock.fileno(), *(link.fileno() for link in self._client_links())]
-
-    @property
-    def in_process(self) -> bool:
-        """Whether a client link has no socket (a pilot in this process): pump every frame."""
-        return len(self._client_links()) < len(self.links)
 
     def _client_links(self) -> list[Link]:
         """Links with a socket to wait on (`fileno`; an in-process link has none)."""
