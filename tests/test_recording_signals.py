@@ -135,9 +135,9 @@ def test_a_signal_during_a_write_waits_for_the_record_to_be_whole(
     )
     add_message = recorder._writer.add_message
 
-    def signalled_mid_write(**record: object) -> None:
+    def signalled_mid_write(*record: object) -> None:
         os.kill(os.getpid(), sig)  # its handler runs before the record is written
-        add_message(**record)
+        add_message(*record)
 
     recorder._writer.add_message = signalled_mid_write
     with pytest.raises(raised), guard.raise_on_sigterm():

@@ -86,15 +86,19 @@ def thruster_outputs(
     """/vehicle/thrusters. The commanded PWM is the caller's when given (it has usually
     computed it already), so the thrust curve is inverted only for the actual forces."""
     message = schemas.ThrusterOutputsMsg(time_s=state.time_s)
-    message.commanded_n.extend(state.thrust_commanded_n.tolist())
-    message.actual_n.extend(state.thrust_actual_n.tolist())
+    commanded, actual = state.thrust_commanded_n.tolist(), state.thrust_actual_n.tolist()
+    message.commanded_n.extend(commanded)
+    message.actual_n.extend(actual)
+    pwm_commanded = None if pwm_us is None else np.asarray(pwm_us, dtype=float).tolist()
     if vehicle is not None:
         curve = vehicle.thrust_curve
-        message.pwm_actual_us.extend(curve.pwm(state.thrust_actual_n).tolist())
-        if pwm_us is None:
-            pwm_us = curve.pwm(state.thrust_commanded_n)
-    if pwm_us is not None:
-        message.pwm_commanded_us.extend(np.asarray(pwm_us, dtype=float).tolist())
+        pwm_actual = curve.pwm(state.thrust_actual_n).tolist()
+        message.pwm_actual_us.extend(pwm_actual)
+        if pwm_commanded is None:  # the same as the actual's when no lag holds them apart
+            same = commanded == actual
+            pwm_commanded = pwm_actual if same else curve.pwm(state.thrust_commanded_n).tolist()
+    if pwm_commanded is not None:
+        message.pwm_commanded_us.extend(pwm_commanded)
     return message
 
 

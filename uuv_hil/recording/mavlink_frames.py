@@ -163,14 +163,13 @@ class FrameEvents:
         """(level, text, source) for frame, sent at time_s; [] for frames that are no event."""
         if not frame.version:
             return []
-        source = f"{frame.sysid}/{frame.compid} {direction}"
         if frame.msgid == MSGID_STATUSTEXT:
             key, sent = (frame.sysid, frame.compid), (time_s, frame.payload)
             if self._text.get(key) == sent:
                 return []
             self._text[key] = sent
             level, text = statustext(frame)
-            return [(level, text, f"STATUSTEXT {source}")]
+            return [(level, text, f"STATUSTEXT {frame.sysid}/{frame.compid} {direction}")]
         if frame.msgid != MSGID_HEARTBEAT or direction != "from_vehicle":
             return []
         status = heartbeat_status(frame)
@@ -179,7 +178,8 @@ class FrameEvents:
         if before == status:
             return []
         level = _status_level(before, status)
-        return [(level, _status_text(before, status), f"HEARTBEAT {source}")]
+        source = f"HEARTBEAT {frame.sysid}/{frame.compid} {direction}"
+        return [(level, _status_text(before, status), source)]
 
 
 def _status_level(before: VehicleStatus | None, now: VehicleStatus) -> str:

@@ -225,16 +225,11 @@ class Recorder:
                     self._flush()
                     self._chunk_start_ns = log_ns
                 sequences, add_message = self._sequence, self._writer.add_message
+                publish_ns = time.time_ns()  # records written together are published together
                 for channel, data in records:
                     sequence = sequences[channel]
                     sequences[channel] = sequence + 1
-                    add_message(
-                        channel_id=channel,
-                        log_time=log_ns,
-                        data=data,
-                        publish_time=time.time_ns(),
-                        sequence=sequence,
-                    )
+                    add_message(channel, log_ns, data, publish_ns, sequence)
             except OSError as exc:
                 self._fail(exc)
                 return
