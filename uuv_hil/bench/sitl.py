@@ -14,16 +14,19 @@ measurement says so and gives no figures.
 
 from __future__ import annotations
 
+import socket
+import struct
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from uuv_hil.bench.lockstep import ROOT
 from uuv_hil.bench.registry import Figures, measurement, target
+from uuv_hil.recording.mavlink_frames import split_frames
 from uuv_hil.sitl.firmware import (
     ArduSubProcess,
     FirmwareError,
@@ -39,30 +42,47 @@ SPEEDUP = 100.0
 RATE_HZ = 400
 WARM_UP_S = 3.0  # simulated seconds before the clock starts
 START_TIMEOUT_S = 60.0
+MSGID_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
+_TIME_BOOT_MS = struct.Struct("<I")  # ATTITUDE's first field
 
 
 def simulated_rate(port: int, duration_s: float, running: subprocess.Popen | None) -> float:
     """Simulated over wall seconds, from the ATTITUDE time stamps arriving on udpin:port
-    between WARM_UP_S and duration_s of simulated time."""
-    link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254)
+    between WARM_UP_S and duration_s of simulated time.
+
+    The listener reads only frame headers and ATTITUDE's time_boot_ms (no pymavlink
+    decode of every message): a full parser at 20x real time would take a good part of a
+    core from the two processes being timed.
+    """
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(1.0)
     first: tuple[float, float] | None = None
     last: tuple[float, float] | None = None
     deadline = time.monotonic() + START_TIMEOUT_S + 10 * duration_s
     try:
         while time.monotonic() < deadline:
-            msg = link.recv_match(type="ATTITUDE", blocking=True, timeout=1.0)
-            if msg is None:
+            try:
+                datagram = sock.recv(65535)
+            except TimeoutError:
                 if running is not None and running.poll() is not None:
                     break
                 continue
-            sample = (msg.time_boot_ms * 1e-3, time.monotonic())
+            stamps = [
+                _TIME_BOOT_MS.unpack_from(frame.payload.ljust(4, b"\0"))[0]
+                for frame in split_frames(datagram)
+                if frame.version and frame.msgid == MSGID_ATTITUDE
+            ]
+            if not stamps:
+                continue
+            sample = (stamps[-1] * 1e-3, time.monotonic())
             if sample[0] >= WARM_UP_S and first is None:
                 first = sample
             last = sample
             if sample[0] >= duration_s:
                 break
     finally:
-        link.close()
+        sock.close()
     if first is None or last is None or last[1] <= first[1]:
         raise RuntimeError("the firmware's MAVLink stopped before the benchmark could time it")
     return (last[0] - first[0]) / (last[1] - first[1])
