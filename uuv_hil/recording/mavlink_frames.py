@@ -89,15 +89,8 @@ def _frame_at(data: bytes, i: int) -> FrameHeader | None:
         end += _SIGNATURE_LEN
     if end > len(data):
         return None
-    return FrameHeader(
-        raw=bytes(data[i:end]),
-        version=version,
-        msgid=msgid,
-        seq=seq,
-        sysid=sysid,
-        compid=compid,
-        payload=bytes(data[i + header_len : i + header_len + length]),
-    )
+    payload = bytes(data[i + header_len : i + header_len + length])
+    return FrameHeader(bytes(data[i:end]), version, msgid, seq, sysid, compid, payload)
 
 
 def statustext(frame: FrameHeader) -> tuple[str, str]:

@@ -129,6 +129,7 @@ class Recorder:
         self._chunk_start_ns: int | None = None
         self.message_count = 0
         self._frame_events = FrameEvents()
+        self._frame_message = schemas.MavlinkFrameMsg()
         self._file = open_log_file(self.path)
         try:
             self._writer = open_writer(self._file)
@@ -315,25 +316,19 @@ class Recorder:
             raise ValueError(f"direction must be one of {sorted(schemas.TOPIC_MAVLINK)}")
         if self.failure is not None:
             return
-        records = []
-        for frame in split_frames(raw):
-            message = schemas.MavlinkFrameMsg(
-                time_s=time_s,
-                raw=frame.raw,
-                msgid=frame.msgid,
-                name=frame.name,
-                sysid=frame.sysid,
-                compid=frame.compid,
-                seq=frame.seq,
-                direction=direction,
-                mavlink_version=frame.version,
-                endpoint=endpoint,
-            )
-            records.append(self._record(topic, message))
-            for level, text, source in self._frame_events.events(frame, direction, time_s):
-                records.append(self._log_record(time_s, level, text, source))
-        if records:
-            self._write(time_s, records)
+        channel, records = self._channels[topic], []
+        with self._lock:  # one message object, filled in place for every frame
+            message = self._frame_message
+            message.time_s, message.direction, message.endpoint = time_s, direction, endpoint
+            for frame in split_frames(raw):
+                message.raw, message.msgid, message.name = frame.raw, frame.msgid, frame.name
+                message.sysid, message.compid, message.seq = frame.sysid, frame.compid, frame.seq
+                message.mavlink_version = frame.version
+                records.append((channel, message.SerializeToString()))
+                for level, text, source in self._frame_events.events(frame, direction, time_s):
+                    records.append(self._log_record(time_s, level, text, source))
+            if records:
+                self._write(time_s, records)
 
     def event(self, time_s: float, level: str, text: str) -> None:
         """Log a run event (scenario phase, check result, warning) to /events.
