@@ -326,10 +326,11 @@ class LockstepSession:
 
     def _send_tick(self, frames: list[bytes]) -> None:
         """The tick's frames in one datagram (a tick arrives whole or not at all), then
-        logged: the controller starts on its answer before the log is written."""
-        self.link.send(b"".join(frames))
-        for frame in frames:
-            self._log("from_vehicle", frame)
+        logged (the log splits it into its frames): the controller starts on its answer
+        before the log is written."""
+        datagram = b"".join(frames)
+        self.link.send(datagram)
+        self._log("from_vehicle", datagram)
 
     def _send(self, msg: Message) -> None:
         frame = pack_message(msg, self._encoder)
