@@ -18,8 +18,9 @@ from uuv_hil.recording.synthetic import write_synthetic_run
 
 
 def write(writer_type: type[Writer], seed: int, compression: CompressionType) -> bytes:
-    """Three channels, messages of random sizes and times (some out of order), explicit
-    chunk closes and size-triggered ones, metadata and an attachment between chunks."""
+    """Three channels, messages of random sizes and times (some out of order, some in batches
+    of one time), explicit chunk closes and size-triggered ones, metadata and an attachment
+    between chunks."""
     rng = random.Random(seed)
     out = io.BytesIO()
     writer = writer_type(out, chunk_size=4096, compression=compression)
@@ -29,11 +30,18 @@ def write(writer_type: type[Writer], seed: int, compression: CompressionType) ->
     sequences = dict.fromkeys(channels, 0)
     log_time = 1_000_000_000
     for i in range(1500):
-        channel = rng.choice(channels)
         log_time += rng.choice((0, 0, 1, 1_000, 20_000_000, -5_000))
-        data = rng.randbytes(rng.choice((0, 1, 40, 300, 5000)))
-        writer.add_message(channel, log_time, data, rng.getrandbits(63), sequences[channel])
-        sequences[channel] += 1
+        publish_time = rng.getrandbits(63)
+        batch = []  # every third, records of several channels at one time (Recorder._write)
+        for channel in [rng.choice(channels), *(rng.sample(channels, 2) if i % 3 == 0 else ())]:
+            data = rng.randbytes(rng.choice((0, 1, 40, 300, 5000)))
+            batch.append((channel, data, sequences[channel]))
+            sequences[channel] += 1
+        if isinstance(writer, ChunkedWriter) and len(batch) > 1:
+            writer.add_messages(log_time, publish_time, batch)
+        else:
+            for channel, data, sequence in batch:
+                writer.add_message(channel, log_time, data, publish_time, sequence)
         if i % 250 == 249:  # a chunk closed early, as by the Recorder's flusher
             if isinstance(writer, ChunkedWriter):
                 writer.close_chunk()
@@ -71,11 +79,11 @@ def test_fast_path_writes_the_same_bytes_as_add_message(seed, compression) -> No
         assert messages(fast_reader) == messages(plain_reader) != []
     summary = SeekingReader(io.BytesIO(fast)).get_summary()
     stats = summary.statistics
-    assert stats.message_count == 1500 and sum(stats.channel_message_counts.values()) == 1500
+    assert stats.message_count == 2500 == sum(stats.channel_message_counts.values())
     assert len(summary.chunk_indexes) > 10
     indexes = message_indexes(fast)
     assert indexes == message_indexes(plain)
-    assert sum(len(i.records) for i in indexes) == 1500
+    assert sum(len(i.records) for i in indexes) == 2500
 
 
 def test_chunked_writer_refuses_to_write_unchunked() -> None:
@@ -100,8 +108,13 @@ def test_a_recorder_log_reads_back_as_through_the_plain_add_message(
         return rows, counts, chunks, message_indexes(data)
 
     write_synthetic_run(tmp_path / "fast.mcap", duration_s=3.0, rate_hz=200.0, seed=4)
+
+    def one_by_one(writer: ChunkedWriter, log_time: int, publish_time: int, records) -> None:
+        for channel, data, sequence in records:
+            Writer.add_message(writer, channel, log_time, data, publish_time, sequence)
+
     with monkeypatch.context() as plain:
-        plain.setattr(ChunkedWriter, "add_message", Writer.add_message)
+        plain.setattr(ChunkedWriter, "add_messages", one_by_one)
         write_synthetic_run(tmp_path / "plain.mcap", duration_s=3.0, rate_hz=200.0, seed=4)
     fast = content(tmp_path / "fast.mcap")
     assert fast == content(tmp_path / "plain.mcap")

@@ -133,13 +133,13 @@ def test_a_signal_during_a_write_waits_for_the_record_to_be_whole(
     recorder = Recorder(
         tmp_path / "x.mcap", scenario_name="x", metadata={}, attachments={}, signal_guard=guard
     )
-    add_message = recorder._writer.add_message
+    add_messages = recorder._writer.add_messages
 
-    def signalled_mid_write(*record: object) -> None:
+    def signalled_mid_write(*records: object) -> None:
         os.kill(os.getpid(), sig)  # its handler runs before the record is written
-        add_message(*record)
+        add_messages(*records)
 
-    recorder._writer.add_message = signalled_mid_write
+    recorder._writer.add_messages = signalled_mid_write
     with pytest.raises(raised), guard.raise_on_sigterm():
         recorder.event(0.25, "info", "written whole")
     recorder.close()

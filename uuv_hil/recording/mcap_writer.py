@@ -12,6 +12,7 @@ compression, chunk index, summary, footer) is the library's.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from itertools import chain
 from typing import Any
 
@@ -23,6 +24,7 @@ from mcap.writer import Writer
 # opcode, record length, channel id, sequence, log time, publish time; then the data.
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _MESSAGE_FIELDS_LEN = _MESSAGE_HEAD.size - 9  # the record length counts all but opcode+length
+_HEAD_PACK = _MESSAGE_HEAD.pack
 _OPCODE_MESSAGE = int(Opcode.MESSAGE)
 # opcode, record length, channel id, byte length of the (log time, offset) pairs; then those.
 _INDEX_HEAD = struct.Struct("<BQHI")
@@ -59,40 +61,43 @@ class ChunkedWriter(Writer):
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
     ) -> None:
         """Append a Message record to the open chunk, as `Writer.add_message` does."""
+        self.add_messages(log_time, publish_time, ((channel_id, data, sequence),))
+
+    def add_messages(
+        self, log_time: int, publish_time: int, records: Sequence[tuple[int, bytes, int]]
+    ) -> None:
+        """Append Message records (channel id, data, sequence) of one log and publish time,
+        in order: `Writer.add_message` for each, with the statistics updated once."""
         stats, chunk = self._statistics, self._chunk
         if stats.message_count == 0 or log_time < stats.message_start_time:
             stats.message_start_time = log_time
         if log_time > stats.message_end_time:
             stats.message_end_time = log_time
-        stats.channel_message_counts[channel_id] += 1
-        stats.message_count += 1
-
-        if chunk.num_messages == 0 or log_time < chunk.message_start_time:
-            chunk.message_start_time = log_time
-        if log_time > chunk.message_end_time:
-            chunk.message_end_time = log_time
-        # The chunk's RecordBuilder buffer (replaced at each chunk close): its properties and
-        # write() are a Python call each, which is what this class saves.
-        buffer = chunk.record_writer._buffer
-        offset = buffer.tell()
-        index = chunk.message_indices.get(channel_id)
-        if index is None:
-            index = chunk.message_indices[channel_id] = _PackedMessageIndex(channel_id, [])
-        index.records.append((log_time, offset))
-        chunk.num_messages += 1
-        buffer.write(
-            _MESSAGE_HEAD.pack(
-                _OPCODE_MESSAGE,
-                _MESSAGE_FIELDS_LEN + len(data),
-                channel_id,
-                sequence,
-                log_time,
-                publish_time,
+        stats.message_count += len(records)
+        counts, indices, pack = stats.channel_message_counts, chunk.message_indices, _HEAD_PACK
+        for channel_id, data, sequence in records:
+            counts[channel_id] += 1
+            if chunk.num_messages == 0 or log_time < chunk.message_start_time:
+                chunk.message_start_time = log_time
+            if log_time > chunk.message_end_time:
+                chunk.message_end_time = log_time
+            # The chunk's RecordBuilder buffer (replaced at each chunk close): its properties
+            # and write() are a Python call each, which is what this class saves.
+            buffer = chunk.record_writer._buffer
+            offset = buffer.tell()
+            index = indices.get(channel_id)
+            if index is None:
+                index = indices[channel_id] = _PackedMessageIndex(channel_id, [])
+            index.records.append((log_time, offset))
+            chunk.num_messages += 1
+            length = _MESSAGE_FIELDS_LEN + len(data)
+            buffer.write(
+                pack(_OPCODE_MESSAGE, length, channel_id, sequence, log_time, publish_time)
             )
-        )
-        buffer.write(data)
-        if buffer.tell() > self._max_chunk_bytes:
-            self.close_chunk()
+            buffer.write(data)
+            if buffer.tell() > self._max_chunk_bytes:
+                self.close_chunk()
+                indices = chunk.message_indices
 
     def close_chunk(self) -> None:
         """Write the open chunk and its message indexes now (a no-op if it has no messages).

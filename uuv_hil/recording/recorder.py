@@ -225,12 +225,13 @@ class Recorder:
                 elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
                     self._flush()
                     self._chunk_start_ns = log_ns
-                sequences, add_message = self._sequence, self._writer.add_message
-                publish_ns = time.time_ns()  # records written together are published together
+                sequences, batch = self._sequence, []
                 for channel, data in records:
                     sequence = sequences[channel]
                     sequences[channel] = sequence + 1
-                    add_message(channel, log_ns, data, publish_ns, sequence)
+                    batch.append((channel, data, sequence))
+                # records written together are published together
+                self._writer.add_messages(log_ns, time.time_ns(), batch)
             except OSError as exc:
                 self._fail(exc)
                 return
