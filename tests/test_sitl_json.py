@@ -24,6 +24,8 @@ import pytest
 
 from firmware_stub.vehicle import load_vehicle
 from tests.conftest import ROOT, VEHICLES, run_cli
+from uuv_hil.cli import build_parser
+from uuv_hil.commands.sitl import setup_from_args
 from uuv_hil.model.current import CurrentModel
 from uuv_hil.model.plant import Plant
 from uuv_hil.recording.recorder import STATE_LOG_RATE_HZ
@@ -470,3 +472,11 @@ def test_a_busy_mavlink_endpoint_is_one_line_exit_2(tmp_path: Path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"{port}" in lines[0] and "already in use" in lines[0]
     assert not (tmp_path / "marker").exists()
+
+
+def test_the_loop_is_pipelined_unless_told_no_pipeline():
+    for flags, pipelined in (([], True), (["--no-pipeline"], False)):
+        args = build_parser().parse_args(
+            ["sitl", "--vehicle", str(VEHICLES / "bluerov2.toml"), "--attach", *flags]
+        )
+        assert setup_from_args(args, BLUEROV2).pipeline is pipelined
