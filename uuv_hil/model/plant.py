@@ -98,6 +98,8 @@ class Plant:
         self.x[7:13] = nu0
         self._yaw = float(eta0[5])
         self._wrench: np.ndarray | None = None
+        self._tau_of: np.ndarray | None = None  # the thrust array _tau_value is L times
+        self._tau_value = np.zeros(6)
         self.steps = 0
 
     @property
@@ -117,9 +119,14 @@ class Plant:
         self._wrench = tau
 
     def _tau(self) -> np.ndarray:
+        """The body wrench now: the commanded one, or L U of the actual thrusts (worked out
+        once per thrust array: the thrusters make a new one whenever the forces change)."""
         if self._wrench is not None:
             return self._wrench
-        return self.vehicle.L @ self.thrusters.actual_n
+        actual = self.thrusters.actual_n
+        if actual is not self._tau_of:
+            self._tau_of, self._tau_value = actual, self.vehicle.L @ actual
+        return self._tau_value
 
     def step(self) -> None:
         """Advance one physics step dt; the current goes linearly to its next sample."""
