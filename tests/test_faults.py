@@ -19,6 +19,7 @@ from tests.test_ardusub_support import free_udp_port
 from uuv_hil.ardusub.router import Router
 from uuv_hil.ardusub.vehicle import ArduSubVehicle
 from uuv_hil.hil.lockstep import LockstepError, LockstepOptions
+from uuv_hil.recording.mavlink_frames import split_frames
 from uuv_hil.scenario.config import load_scenario
 from uuv_hil.scenario.runner import run_scenario
 from uuv_hil.transport.faults import (
@@ -117,9 +118,10 @@ class FrameCounter:
     def controller(self, *args: object) -> None: ...
 
     def mavlink(self, time_s: float, direction: str, raw: bytes) -> None:
-        # MAVLink 2 message id 115 (HIL_STATE_QUATERNION) in bytes 7..9
-        if direction == "from_vehicle" and raw[7:10] == (115).to_bytes(3, "little"):
-            self.tick_frames += 1
+        """raw: one frame or a datagram of several (a tick's are logged as sent)."""
+        if direction == "from_vehicle":
+            ids = [frame.msgid for frame in split_frames(raw)]
+            self.tick_frames += ids.count(mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION)
 
     def event(self, time_s: float, level: str, text: str) -> None:
         self.events.append(text)
