@@ -17,6 +17,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -203,28 +205,36 @@ class FakeFirmware:
         self.sock.close()
 
 
-@pytest.mark.timeout(30)
-def test_the_loop_answers_a_fake_firmware_over_udp_both_packet_sizes():
-    sim = physics(eta0=np.array([0, 0, 5.0, 0, 0, 0]))
+@contextmanager
+def serving(sim: JsonPhysics, frames: int) -> Iterator[tuple[SitlLoop, FakeFirmware]]:
+    """A SitlLoop answering `frames` frames on a thread, and the fake firmware that drives
+    it; leaving the block waits for the loop to finish (it must, within 10 s)."""
     sock = bind_json_port(free_udp_port())
     loop = SitlLoop(sim, sock, busy_wait_s=0.0)
-    frames = 60
     runner = threading.Thread(target=loop.run, args=(frames / RATE_HZ,))
     runner.start()
     fake = FakeFirmware(sock.getsockname()[1])
     try:
-        stamps = []
+        yield loop, fake
+        runner.join(timeout=10)
+        assert not runner.is_alive()
+    finally:
+        fake.close()
+        sock.close()
+
+
+@pytest.mark.timeout(30)
+def test_the_loop_answers_a_fake_firmware_over_udp_both_packet_sizes():
+    sim = physics(eta0=np.array([0, 0, 5.0, 0, 0, 0]))
+    frames = 60
+    stamps = []
+    with serving(sim, frames) as (loop, fake):
         for n in range(frames // 2):
             stamps.append(fake.exchange(packet16(n, NEUTRAL))["timestamp"])
         stamps.append(fake.exchange(packet16(frames // 2 - 1, NEUTRAL))["timestamp"])  # resend
         fake.sock.send(b"not a servo packet")  # dropped, counted
         for n in range(frames // 2, frames):
             stamps.append(fake.exchange(packet32(n, [1500] * 32))["timestamp"])
-        runner.join(timeout=10)
-        assert not runner.is_alive()
-    finally:
-        fake.close()
-        sock.close()
     assert np.all(np.diff(stamps) >= 0)
     assert stamps[frames // 2] == stamps[frames // 2 - 1]
     assert stamps[-1] == pytest.approx(frames / RATE_HZ)
@@ -236,14 +246,9 @@ def test_pipelined_loop_has_each_reply_waiting_before_the_firmware_asks():
     """Over UDP: once a packet is answered, the reply to the next one is already on its way,
     so the firmware never waits on our physics."""
     sim = physics(np.array([0, 0, 5.0, 0, 0, 0]), lead_frames=1)
-    sock = bind_json_port(free_udp_port())
-    loop = SitlLoop(sim, sock, busy_wait_s=0.0)
     frames = 40
-    runner = threading.Thread(target=loop.run, args=(frames / RATE_HZ,))
-    runner.start()
-    fake = FakeFirmware(sock.getsockname()[1])
     stamps = []
-    try:
+    with serving(sim, frames) as (_, fake):
         for n in range(frames - 1):
             fake.sock.send(packet16(n, NEUTRAL))
             if n == 0:
@@ -251,11 +256,6 @@ def test_pipelined_loop_has_each_reply_waiting_before_the_firmware_asks():
             # the reply for packet n + 1, before it is sent: within 2 s of wall time
             fake.sock.settimeout(2.0)
             stamps.append(read_reply(fake.sock.recv(4096))["timestamp"])
-        runner.join(timeout=10)
-        assert not runner.is_alive()
-    finally:
-        fake.close()
-        sock.close()
     assert stamps == pytest.approx([(n + 1) / RATE_HZ for n in range(frames)])
 
 
@@ -434,17 +434,8 @@ def test_same_frames_in_same_states_out_over_udp():
             lambda dt: Plant(BLUEROV2, dt_s=dt, current=CurrentModel(sigma_m_s=0.05, seed=seed)),
             RATE_HZ,
         )
-        sock = bind_json_port(free_udp_port())
-        loop = SitlLoop(sim, sock, busy_wait_s=0.0)
-        runner = threading.Thread(target=loop.run, args=(len(packets) / RATE_HZ,))
-        runner.start()
-        fake = FakeFirmware(sock.getsockname()[1])
-        try:
+        with serving(sim, len(packets)) as (_, fake):
             return [fake.exchange_raw(p) for p in packets]
-        finally:
-            runner.join(timeout=10)
-            fake.close()
-            sock.close()
 
     first = fly(seed=1)
     assert fly(seed=1) == first
