@@ -54,17 +54,14 @@ FLAG_WRENCH = 2  # controls[0:6] are tau / WRENCH_FULL_SCALE, not thruster deman
 WRENCH_FULL_SCALE = np.array([1e4, 1e4, 1e4, 1e4, 1e4, 1e4])  # N (X Y Z), N m (K M N)
 
 
-INT16_MIN, INT16_MAX = -32768, 32767
-
-
 def int16(value: float) -> int:
     """value rounded and clamped to int16 (plain ints: np.clip costs ~5 us a call)."""
-    return min(max(round(value), INT16_MIN), INT16_MAX)
+    return min(max(round(value), -32768), 32767)
 
 
 def int16s(values: Sequence[float], scale: float) -> list[int]:
-    """`int16(v * scale)` of each value, in one comprehension (the tick packs six)."""
-    return [min(max(round(v * scale), INT16_MIN), INT16_MAX) for v in values]
+    """`int16(v * scale)` of each value (the tick packs six)."""
+    return [int16(v * scale) for v in values]
 
 
 def lat_lon_from_ned(

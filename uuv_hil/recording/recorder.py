@@ -317,7 +317,7 @@ class Recorder:
             raise ValueError(f"direction must be one of {sorted(schemas.TOPIC_MAVLINK)}")
         if self.failure is not None:
             return
-        channel, records = self._channels[topic], []
+        records = []
         with self._lock:  # one message object, filled in place for every frame
             message = self._frame_message
             message.time_s, message.direction, message.endpoint = time_s, direction, endpoint
@@ -325,7 +325,7 @@ class Recorder:
                 message.raw, message.msgid, message.name = frame.raw, frame.msgid, frame.name
                 message.sysid, message.compid, message.seq = frame.sysid, frame.compid, frame.seq
                 message.mavlink_version = frame.version
-                records.append((channel, message.SerializeToString()))
+                records.append(self._record(topic, message))
                 for level, text, source in self._frame_events.events(frame, direction, time_s):
                     records.append(self._log_record(time_s, level, text, source))
             if records:
