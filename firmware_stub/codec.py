@@ -126,10 +126,9 @@ def _full_scale_n(vehicle: Vehicle, thrust: list[float]) -> list[float]:
     return [curve.max_forward_n if u >= 0.0 else curve.max_reverse_n for u in thrust]
 
 
-def encode_demand(
-    demand: Demand, vehicle: Vehicle, time_usec: int, lockstep: bool = True
-) -> Message:
-    """The HIL_ACTUATOR_CONTROLS that carries a demand."""
+def demand_fields(demand: Demand, vehicle: Vehicle, time_usec: int, lockstep: bool = True) -> tuple:
+    """The payload of the HIL_ACTUATOR_CONTROLS that carries a demand, in wire order
+    (time_usec, flags, controls[16], mode: for `FramePacker` or `actuator_controls_message`)."""
     flags = FLAG_LOCKSTEP if lockstep else 0
     if demand.apply_wrench:
         controls = (demand.wrench / WRENCH_FULL_SCALE).tolist()
@@ -137,12 +136,22 @@ def encode_demand(
     else:
         thrust = np.asarray(demand.thrust_n, dtype=float).tolist()
         controls = [u / s for u, s in zip(thrust, _full_scale_n(vehicle, thrust), strict=True)]
+    padding = (0.0,) * (N_CONTROLS - len(controls))
+    return (time_usec, flags, *controls, *padding, mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def actuator_controls_message(fields: tuple) -> Message:
+    """The HIL_ACTUATOR_CONTROLS of `demand_fields`."""
     return mavlink.MAVLink_hil_actuator_controls_message(
-        time_usec=time_usec,
-        controls=controls + [0.0] * (N_CONTROLS - len(controls)),
-        mode=mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-        flags=flags,
+        time_usec=fields[0], controls=list(fields[2:-1]), mode=fields[-1], flags=fields[1]
     )
+
+
+def encode_demand(
+    demand: Demand, vehicle: Vehicle, time_usec: int, lockstep: bool = True
+) -> Message:
+    """The HIL_ACTUATOR_CONTROLS that carries a demand."""
+    return actuator_controls_message(demand_fields(demand, vehicle, time_usec, lockstep))
 
 
 def decode_controls(controls: Sequence[float], flags: int, vehicle: Vehicle) -> Demand:

@@ -386,9 +386,12 @@ def neutralise(link: VehicleLink, commands: ThrusterCommands, repeats: int = 3) 
 def serve_lockstep(
     link: VehicleLink, controller: LockstepController, duration_s: float | None = None
 ) -> None:
-    """Answer the simulator's ticks (docs/lockstep.md) until duration_s (or for ever)."""
+    """Answer the simulator's ticks (docs/lockstep.md) until duration_s (or for ever); each
+    answer goes out before the link notes what came (`VehicleLink.poll`'s respond)."""
+
+    def respond(msg: Message) -> None:
+        controller.respond(msg, link)
+
     start = link.clock()
     while duration_s is None or link.clock() - start < duration_s:
-        for msg in link.poll(0.5):
-            for reply in controller.receive(msg):
-                link.send(reply)
+        link.poll(0.5, respond)

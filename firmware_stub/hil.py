@@ -6,9 +6,11 @@ HIL_ACTUATOR_CONTROLS, HIL_STATE_QUATERNION and the identities are encoded in
 
 from __future__ import annotations
 
+from typing import Protocol
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import encode_demand
+from firmware_stub.codec import actuator_controls_message, demand_fields
 from firmware_stub.control_law import ControlLaw, Demand
 from firmware_stub.telemetry import Sources, StateEstimate
 from firmware_stub.vehicle import Vehicle
@@ -54,12 +56,36 @@ def is_armed(heartbeat: Message) -> bool:
     return bool(heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
+class Replies(Protocol):
+    """Where a controller's replies go: the link (`VehicleLink`), or a list (`Collected`)."""
+
+    def send(self, msg: Message) -> None: ...
+
+    def send_actuator_controls(self, fields: tuple) -> None:
+        """A HIL_ACTUATOR_CONTROLS from its payload in wire order (`demand_fields`)."""
+
+
+class Collected:
+    """Replies kept as messages, in the order they were sent."""
+
+    def __init__(self) -> None:
+        self.messages: list[Message] = []
+
+    def send(self, msg: Message) -> None:
+        self.messages.append(msg)
+
+    def send_actuator_controls(self, fields: tuple) -> None:
+        self.messages.append(actuator_controls_message(fields))
+
+
 class LockstepController:
     """Answers every HIL_STATE_QUATERNION with one HIL_ACTUATOR_CONTROLS echoing its time.
 
-    Transport-free: `receive` takes a decoded message and returns the replies. A vehicle
-    HEARTBEAT is answered with the controller's own (so its heartbeat keeps simulated time)
-    and, while the vehicle is disarmed, an arm command. The law's clock is the tick time.
+    Transport-free: `respond` takes a decoded message and sends the replies to where it is
+    told (a link sends each at once: a tick's answer leaves before the link's bookkeeping);
+    `receive` returns them. A vehicle HEARTBEAT is answered with the controller's own (so its
+    heartbeat keeps simulated time) and, while the vehicle is disarmed, an arm command. The
+    law's clock is the tick time.
     """
 
     def __init__(self, vehicle: Vehicle, law: ControlLaw) -> None:
@@ -68,15 +94,21 @@ class LockstepController:
         self.estimate = StateEstimate(Sources(LOCKSTEP_POSITION, LOCKSTEP_POSITION))
         self.last_demand: Demand | None = None
 
-    def receive(self, msg: Message) -> list[Message]:
+    def respond(self, msg: Message, replies: Replies) -> None:
         if is_vehicle_heartbeat(msg):
-            replies = [controller_heartbeat()]
+            replies.send(controller_heartbeat())
             if not is_armed(msg):
-                replies.append(arm_command(msg.get_srcSystem()))
-            return replies
+                replies.send(arm_command(msg.get_srcSystem()))
+            return
         self.estimate.update(msg)
         if msg.get_type() != "HIL_STATE_QUATERNION":
-            return []
+            return
         e = self.estimate
         self.last_demand = self.law.demand(msg.time_usec * 1e-6, e.eta, e.nu)
-        return [encode_demand(self.last_demand, self.vehicle, msg.time_usec)]
+        replies.send_actuator_controls(demand_fields(self.last_demand, self.vehicle, msg.time_usec))
+
+    def receive(self, msg: Message) -> list[Message]:
+        """The replies to msg (`respond`), as messages."""
+        replies = Collected()
+        self.respond(msg, replies)
+        return replies.messages

@@ -6,7 +6,9 @@ HIL_ACTUATOR_CONTROLS). The controller is sysid 255, compid 191, a GCS-type peer
 With a signing key every frame is signed and unsigned or wrongly signed ones are dropped
 (counted). With `lost_after_s`, `poll` raises VehicleLostError once a vehicle that was there has
 sent nothing for that long (the simulator or the autopilot died, or the link did). With
-`busy_wait_s` (lockstep), `poll` polls for that long before it sleeps (see `busy_wait`).
+`busy_wait_s` (lockstep), `poll` polls for that long before it sleeps (see `busy_wait`); with
+`respond` it hands each of the vehicle's messages on before its own bookkeeping, so that a
+lockstep answer leaves as soon as it is computed.
 """
 
 from __future__ import annotations
@@ -22,7 +24,13 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire proto
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import CONTROLLER_COMPID, CONTROLLER_SYSID, decode_datagram
+from firmware_stub.codec import (
+    CONTROLLER_COMPID,
+    CONTROLLER_SYSID,
+    FramePacker,
+    actuator_controls_message,
+    decode_datagram,
+)
 from firmware_stub.hil import (
     arm_command,
     command_long,
@@ -106,6 +114,12 @@ class VehicleLink:
         )
         if signing_key is not None:
             sign(self.master.mav, new_signing(signing_key))
+        # a lockstep answer in a few struct calls, where pymavlink's pack takes ~15 us
+        self._actuator_packer = (
+            None
+            if signing_key is not None
+            else FramePacker(mavlink.MAVLink_hil_actuator_controls_message, self.master.mav)
+        )
         self.target_system = 1 if target_system is None else target_system
         self._target_locked = target_system is not None
         self.other_vehicles: set[int] = set()
@@ -124,8 +138,28 @@ class VehicleLink:
     def send(self, msg: Message) -> None:
         self.master.mav.send(msg)
 
-    def poll(self, timeout_s: float) -> list[Message]:
-        """Messages from the vehicle: waits up to timeout_s for the first, then drains."""
+    def send_actuator_controls(self, fields: tuple) -> None:
+        """A HIL_ACTUATOR_CONTROLS from its payload in wire order (`demand_fields`): packed
+        by `FramePacker` on an unsigned link (the same bytes and sequence numbers as
+        pymavlink's), by pymavlink, which signs, on a signed one."""
+        packer = self._actuator_packer
+        if packer is None:
+            self.send(actuator_controls_message(fields))
+            return
+        frame = packer.pack(*fields)
+        self.master.write(frame)
+        mav = self.master.mav  # the counters `MAVLink.send` keeps (no send_callback here)
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(frame)
+
+    def poll(
+        self, timeout_s: float, respond: Callable[[Message], None] | None = None
+    ) -> list[Message]:
+        """Messages from the vehicle: waits up to timeout_s for the first, then drains.
+
+        respond: called with each of them as soon as they are decoded, before anything
+        is noted of them (heartbeats, arming, the vehicle's clock, pymavlink's own state).
+        """
         self.heartbeat_if_due()
         msgs = busy_wait(self._drain, min(self.busy_wait_s, timeout_s))
         if not msgs:
@@ -133,10 +167,27 @@ class VehicleLink:
             while not msgs and (remaining := deadline - time.monotonic()) > 0:
                 self.master.select(min(remaining, 0.05))
                 msgs = self._drain()
+        # pymavlink's recv_msg has posted its own (posting twice does nothing); a signed
+        # link posts first, as posting may change the link id it signs with
+        signed = self._actuator_packer is None
+        if signed:
+            self._post(msgs)
+        accepted = [self._accept(m) for m in msgs]
+        if respond is not None:
+            for msg, ok in zip(msgs, accepted, strict=True):
+                if ok:
+                    respond(msg)
+        if not signed:
+            self._post(msgs)
         now = self.clock()
-        msgs = [m for m in msgs if self._note(m, now)]
+        msgs = [m for m, ok in zip(msgs, accepted, strict=True) if self._note(m, ok, now)]
         self._check_alive(now)
         return msgs
+
+    def _post(self, msgs: list[Message]) -> None:
+        """pymavlink's bookkeeping of received messages (its per-system state, losses)."""
+        for msg in msgs:
+            self.master.post_message(msg)
 
     def _drain(self) -> list[Message]:
         """Every message that has arrived, without waiting."""
@@ -170,8 +221,6 @@ class VehicleLink:
                 msg = parser.parse_char(b"") if parser.buf_len() > 0 else None
             if parser.buf_len() > 0:
                 self._drop_partial_frame()
-        for msg in msgs:
-            master.post_message(msg)
         return msgs
 
     def _drop_partial_frame(self) -> None:
@@ -195,8 +244,18 @@ class VehicleLink:
             f"vehicle lost: nothing from system {self.target_system} for {silent_s:.1f} s"
         )
 
-    def _note(self, msg: Message, now: float) -> bool:
-        """Track the vehicle's heartbeat, arming and STATUSTEXT; False for other senders."""
+    def _accept(self, msg: Message) -> bool:
+        """Whether msg is the vehicle's (the first vehicle HEARTBEAT heard chooses it, unless
+        target_system did)."""
+        if msg.get_type() == "BAD_DATA":
+            return False
+        if not self._target_locked and is_vehicle_heartbeat(msg):
+            self.target_system, self._target_locked = msg.get_srcSystem(), True
+        return msg.get_srcSystem() == self.target_system
+
+    def _note(self, msg: Message, accepted: bool, now: float) -> bool:
+        """Track the vehicle's heartbeat, arming and STATUSTEXT, refusals and other
+        vehicles; `accepted` (`_accept`) returned."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
             if msg.reason == SIGNATURE_REFUSED:
@@ -204,23 +263,20 @@ class VehicleLink:
                 if self.refused_frames == 1:
                     print(f"refused {describe_refused(bytes(msg.data))}", file=sys.stderr)
             return False
+        if kind == "STATUSTEXT":
+            self.statustext = msg.text
         if is_vehicle_heartbeat(msg):
-            if not self._target_locked:
-                self.target_system, self._target_locked = msg.get_srcSystem(), True
-            if msg.get_srcSystem() != self.target_system:
+            if not accepted:
                 self._note_other_vehicle(msg.get_srcSystem())
                 return False
             self.vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.last_vehicle_heartbeat_s = now
-        elif kind == "STATUSTEXT":
-            self.statustext = msg.text
-        from_vehicle = msg.get_srcSystem() == self.target_system
-        if from_vehicle:
+        if accepted:
             self.last_vehicle_message_s = now
             self.heard.add(kind)
             if (boot_ms := getattr(msg, "time_boot_ms", None)) is not None:
                 self.vehicle_time_s = boot_ms * 1e-3
-        return from_vehicle
+        return accepted
 
     def _note_other_vehicle(self, sysid: int) -> None:
         """Another vehicle on the link: never flown, said once per vehicle."""
