@@ -26,6 +26,7 @@ elementwise step is the numpy expression's, in its order: the results are numpy'
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -52,6 +53,12 @@ class Reference:
     eta: np.ndarray
     eta_dot: np.ndarray = field(default_factory=lambda: np.zeros(6))
     eta_ddot: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+    @cached_property
+    def rows(self) -> tuple[list[float], list[float], list[float]]:
+        """eta, eta_dot, eta_ddot as floats, taken once (a mission's references are reused
+        every tick)."""
+        return self.eta.tolist(), self.eta_dot.tolist(), self.eta_ddot.tolist()
 
 
 @dataclass(frozen=True)
@@ -114,19 +121,14 @@ class PDController:
             eta_dot = nu_rows
         else:
             eta_dot = [*mat_vec(R, nu1), *mat_vec(euler_rate_rows(phi, theta), omega)]
-        error = [x - r for x, r in zip(eta_rows, reference.eta.tolist(), strict=True)]
+        r_eta, r_dot, r_ddot = reference.rows
+        error = [x - r for x, r in zip(eta_rows, r_eta, strict=True)]
         error[3:] = [wrap_angle_float(e) for e in error[3:]]
         # a = eta_r_ddot - k1 e - k2 e_dot, e_dot = eta_dot - eta_r_dot
         a = [
             r_ddot - k1 * e - k2 * (x_dot - r_dot)
             for r_ddot, k1, e, k2, x_dot, r_dot in zip(
-                reference.eta_ddot.tolist(),
-                self._k1,
-                error,
-                self._k2,
-                eta_dot,
-                reference.eta_dot.tolist(),
-                strict=True,
+                r_ddot, self._k1, error, self._k2, eta_dot, r_dot, strict=True
             )
         ]
         if self.thesis_kinematics:
@@ -169,13 +171,14 @@ def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> 
     the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
     """
     low, high = -vehicle.thrust_curve.max_reverse_n, vehicle.thrust_curve.max_forward_n
-    # max before min as np.minimum(np.maximum(...)): NaN stays NaN
-    hold = [min(max(h, low), high) for h in (vehicle.L_pinv @ g).tolist()]
+    # np.minimum(np.maximum(h, low), high) (NaN stays NaN), without min and max calls
+    hold = [high if h > high else low if h < low else h for h in (vehicle.L_pinv @ g).tolist()]
     correction = [u - h for u, h in zip(thrust_n.tolist(), hold, strict=True)]
     scale = 1.0
     for h, c in zip(hold, correction, strict=True):
         # the s at which this thruster reaches the limit it heads for
         reach = (high - h) / c if c > 0 else (low - h) / c if c < 0 else 1.0
-        scale = min(scale, reach)
-    scale = max(scale, 0.0)
+        if reach < scale:
+            scale = reach
+    scale = 0.0 if scale < 0.0 else scale
     return np.array([h + scale * c for h, c in zip(hold, correction, strict=True)])

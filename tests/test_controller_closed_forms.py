@@ -148,6 +148,18 @@ def test_scale_into_limits_is_the_vectorised_form(thesis_vehicle: Vehicle) -> No
         )
 
 
+def test_scale_into_limits_clamps_the_hold_as_numpy_nan_included(thesis_vehicle: Vehicle) -> None:
+    """Nothing to correct: the result is the hydrostatic hold clamped as np.minimum(np.maximum)."""
+    v = thesis_vehicle
+    rng = np.random.default_rng(6)
+    for _ in range(SAMPLES):
+        g = rng.normal(0.0, 300.0, 6)
+        g[rng.integers(6)] = rng.choice([np.nan, np.inf, -np.inf, 0.0])
+        with np.errstate(invalid="ignore"):
+            hold = np.minimum(np.maximum(v.L_pinv @ g, -v.max_reverse_n), v.max_forward_n)
+            np.testing.assert_array_equal(scale_into_limits(v, g, hold), hold)
+
+
 @pytest.mark.parametrize("name", ["thesis_uuv", "bluerov2_heavy"])
 def test_encoded_controls_are_force_over_full_scale(name: str) -> None:
     v = load_vehicle(VEHICLES / f"{name}.toml")

@@ -15,6 +15,8 @@ from firmware_stub.vehicle_math import (
     allocation_matrix,
     cross,
     euler_rate_matrix,
+    mat_t_vec,
+    mat_vec,
     restoring_forces,
     rotation_matrix,
     saturate_thrust,
@@ -120,3 +122,11 @@ def test_wrap_angle_float_is_wrap_angle_bit_for_bit() -> None:
     with np.errstate(invalid="ignore"):
         expected = wrap_angle(np.array(angles))
     assert np.array([wrap_angle_float(a) for a in angles]).tobytes() == expected.tobytes()
+
+
+def test_mat_t_vec_is_mat_vec_of_the_transpose_bit_for_bit() -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(2000):
+        rows = tuple(map(tuple, rng.normal(0.0, 10.0, (3, 3)).tolist()))
+        x = rng.normal(0.0, 10.0, 3).tolist()
+        assert mat_t_vec(rows, x) == mat_vec(tuple(zip(*rows, strict=True)), x)
