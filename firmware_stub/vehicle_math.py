@@ -54,15 +54,10 @@ def mat_vec(A: Mat3, x: Sequence[float]) -> Vec3:
 
 
 def mat_t_vec(A: Mat3, x: Sequence[float]) -> Vec3:
-    """A^T x for a 3 x 3 matrix given as rows of floats (`mat_vec` of the transpose, in its
-    order of operations)."""
+    """A^T x for a 3 x 3 matrix given as rows of floats (transposed by unpacking: zip costs
+    twice as much)."""
     (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = A
-    x1, x2, x3 = x
-    return (
-        a11 * x1 + a21 * x2 + a31 * x3,
-        a12 * x1 + a22 * x2 + a32 * x3,
-        a13 * x1 + a23 * x2 + a33 * x3,
-    )
+    return mat_vec(((a11, a21, a31), (a12, a22, a32), (a13, a23, a33)), x)
 
 
 def _finite_or_nan(*angles: float) -> tuple[float, ...]:
