@@ -26,7 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from pymavlink.generator.mavcrc import x25crc
+from pymavlink.generator.mavcrc import mcrf4xx, x25crc
 
 from firmware_stub.control_law import Demand
 from firmware_stub.vehicle import Vehicle
@@ -183,6 +183,14 @@ _HEADER_LEN = 10  # MAVLink 2
 _FRAME_MIN = _HEADER_LEN + 2  # header and CRC around an empty payload
 
 
+def _checksum(data: bytes, crc_extra: bytes) -> int:
+    """A frame's CRC-16/MCRF4XX over data (its header and payload) and its CRC extra, by
+    pymavlink's own choice of function: fastcrc's (C) when installed, else its x25crc."""
+    if mcrf4xx is None:
+        return x25crc(data + crc_extra).crc
+    return mcrf4xx(crc_extra, mcrf4xx(data, 0xFFFF))
+
+
 def pack_message(msg: Message, encoder: mavlink.MAVLink) -> bytes:
     """msg as a frame from encoder's sender (signed if it signs), advancing its sequence
     number as `MAVLink.send` does; `msg.pack` alone leaves it where it is."""
@@ -223,7 +231,7 @@ class FramePacker:
         )
         encoder.seq = (encoder.seq + 1) % 256
         body = header + payload
-        return body + _CRC.pack(x25crc(body[1:] + self.crc_extra).crc)
+        return body + _CRC.pack(_checksum(body[1:], self.crc_extra))
 
 
 class _Layout:
@@ -280,7 +288,7 @@ def decode_frames(data: bytes) -> list[Message] | None:
         if incompat or layout is None or length > layout.size or crc_at + 2 > end:
             return None
         (crc,) = _CRC.unpack_from(data, crc_at)
-        if x25crc(data[start + 1 : crc_at] + layout.crc_extra).crc != crc:
+        if _checksum(data[start + 1 : crc_at], layout.crc_extra) != crc:
             return None
         msg = layout.message(data[start + _HEADER_LEN : crc_at])
         msgbuf = bytearray(data[start : crc_at + 2])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from firmware_stub import codec
 from firmware_stub.codec import FramePacker, pack_message
 from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, sign
 from firmware_stub.vehicle import load_vehicle
@@ -75,3 +76,21 @@ def test_signed_links_pack_through_pymavlink() -> None:
         FramePacker(mavlink.MAVLink_local_position_ned_message, encoder)
     frames = TickPacker(encoder).pack(_random_states(1)[1], 20_000)
     assert all(f[2] & mavlink.MAVLINK_IFLAG_SIGNED for f in frames)
+
+
+@pytest.mark.parametrize("fastcrc", [True, False])
+def test_frame_checksums_with_and_without_fastcrc(fastcrc: bool, monkeypatch) -> None:
+    """pymavlink computes CRCs with fastcrc when installed, else in Python: both agree."""
+    if not fastcrc:
+        monkeypatch.setattr(codec, "mcrf4xx", None)
+    elif codec.mcrf4xx is None:
+        pytest.skip("fastcrc is not installed")
+    message = mavlink.MAVLink_hil_actuator_controls_message(
+        20_000, [0.5, -0.25] + [0.0] * 14, 128, 1
+    )
+    fast, reference = mavlink.MAVLink(None, 255, 191), mavlink.MAVLink(None, 255, 191)
+    frame = FramePacker(type(message), fast).pack(*_wire_values(message))
+    assert frame == pack_message(message, reference)
+    (decoded,) = codec.decode_frames(frame)
+    assert decoded.controls == message.controls
+    assert codec.decode_frames(frame[:-1] + bytes([frame[-1] ^ 1])) is None  # a bad CRC
