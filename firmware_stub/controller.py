@@ -34,9 +34,8 @@ from firmware_stub.vehicle import Vehicle
 from firmware_stub.vehicle_math import (
     KINEMATICS,
     Vec3,
+    attitude_rows,
     cross3,
-    euler_rate_inverse_rows,
-    euler_rate_rows,
     mat_t_vec,
     mat_vec,
     restoring_force_terms,
@@ -116,11 +115,12 @@ class PDController:
         nu_rows = np.asarray(nu, dtype=float).tolist()
         phi, theta, psi = eta_rows[3:]
         nu1, omega = nu_rows[:3], nu_rows[3:]
-        R = rotation_rows(phi, theta, psi)
         if self.thesis_kinematics:
+            R = rotation_rows(phi, theta, psi)
             eta_dot = nu_rows
         else:
-            eta_dot = [*mat_vec(R, nu1), *mat_vec(euler_rate_rows(phi, theta), omega)]
+            R, T, T_inv = attitude_rows(phi, theta, psi)
+            eta_dot = [*mat_vec(R, nu1), *mat_vec(T, omega)]
         r_eta, r_dot, r_ddot = reference.rows
         error = [x - r for x, r in zip(eta_rows, r_eta, strict=True)]
         error[3:] = [wrap_angle_float(e) for e in error[3:]]
@@ -135,7 +135,7 @@ class PDController:
             nu_dot_d = a
         else:
             nu1_dot = _minus(mat_t_vec(R, a[:3]), cross3(omega, nu1))
-            nu_dot_d = [*nu1_dot, *mat_vec(euler_rate_inverse_rows(phi, theta), a[3:])]
+            nu_dot_d = [*nu1_dot, *mat_vec(T_inv, a[3:])]
         v = self.vehicle
         g = restoring_force_terms(R[2], v.weight_n, v.buoyancy_n, self._r_G, self._r_B)
         # tau = M nu_dot_d + D(nu) nu + g(eta), D(nu) = diag(d_lin + d_quad |nu|)

@@ -69,8 +69,10 @@ def _finite_or_nan(*angles: float) -> tuple[float, ...]:
 def rotation_rows(phi: float, theta: float, psi: float) -> Mat3:
     """R_b^n = Rz(psi) Ry(theta) Rx(phi), body FRD to NED (thesis eq. 4.9), as rows of floats."""
     phi, theta, psi = _finite_or_nan(phi, theta, psi)
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    return _rotation(math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), psi)
+
+
+def _rotation(cphi: float, sphi: float, cth: float, sth: float, psi: float) -> Mat3:
     cpsi, spsi = math.cos(psi), math.sin(psi)
     return (
         (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
@@ -84,28 +86,26 @@ def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     return np.array(rotation_rows(phi, theta, psi))
 
 
-def euler_rate_rows(phi: float, theta: float) -> Mat3:
-    """T(Theta) with Theta_dot = T omega (thesis eq. 4.21); singular at theta = +-90 deg."""
-    phi, theta = _finite_or_nan(phi, theta)
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, tth = math.cos(theta), math.tan(theta)
-    return ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
+def attitude_rows(phi: float, theta: float, psi: float) -> tuple[Mat3, Mat3, Mat3]:
+    """R_b^n (`rotation_rows`), T(Theta) with Theta_dot = T omega (thesis eq. 4.21; singular
+    at theta = +-90 deg) and T^-1 in closed form (Fossen 2021, inverse of eq. 2.29; finite
+    at +-90 deg, where it is singular instead), from one set of sines and cosines: the
+    controller takes all three every tick. Non-finite angles give NaN rows as each alone
+    does: T and T^-1 only for a non-finite roll or pitch."""
+    roll, pitch = _finite_or_nan(phi, theta)
+    cphi, sphi = math.cos(roll), math.sin(roll)
+    cth, sth, tth = math.cos(pitch), math.sin(pitch), math.tan(pitch)
+    finite = math.isfinite(phi + theta + psi)  # `_finite_or_nan`'s test
+    return (
+        _rotation(cphi, sphi, cth, sth, psi) if finite else rotation_rows(phi, theta, psi),
+        ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth)),
+        ((1.0, 0.0, -sth), (0.0, cphi, cth * sphi), (0.0, -sphi, cth * cphi)),
+    )
 
 
 def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
     """T(Theta) (thesis eq. 4.21) as a matrix."""
-    return np.array(euler_rate_rows(phi, theta))
-
-
-def euler_rate_inverse_rows(phi: float, theta: float) -> Mat3:
-    """T(Theta)^-1, omega = T^-1 Theta_dot, in closed form (Fossen 2021, inverse of eq. 2.29).
-
-    Unlike T it is finite at theta = +-90 deg; there T^-1 is singular instead.
-    """
-    phi, theta = _finite_or_nan(phi, theta)
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    return ((1.0, 0.0, -sth), (0.0, cphi, cth * sphi), (0.0, -sphi, cth * cphi))
+    return np.array(attitude_rows(phi, theta, 0.0)[1])
 
 
 def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:

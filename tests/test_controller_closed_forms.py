@@ -20,8 +20,8 @@ from firmware_stub.controller import PDController, Reference, scale_into_limits
 from firmware_stub.telemetry import StateEstimate
 from firmware_stub.vehicle import Vehicle, load_vehicle
 from firmware_stub.vehicle_math import (
+    attitude_rows,
     cross3,
-    euler_rate_inverse_rows,
     euler_rate_matrix,
     mat_t_vec,
     mat_vec,
@@ -85,7 +85,7 @@ def test_closed_form_inverse_of_the_euler_rate_matrix_is_solve() -> None:
         phi, theta, _ = random_attitude(rng)
         theta_ddot = rng.normal(size=3)
         T = euler_rate_matrix(phi, theta)
-        T_inv = euler_rate_inverse_rows(phi, theta)
+        T_inv = attitude_rows(phi, theta, 0.0)[2]
         assert_same(mat_vec(T_inv, theta_ddot), np.linalg.solve(T, theta_ddot))
         np.testing.assert_allclose(np.array(T_inv) @ T, np.eye(3), atol=1e-12)
 
