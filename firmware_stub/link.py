@@ -17,6 +17,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import TypeVar
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink picks its wire protocol
@@ -157,48 +158,58 @@ class VehicleLink:
     ) -> list[Message]:
         """Messages from the vehicle: waits up to timeout_s for the first, then drains.
 
-        respond: called with each of them as soon as they are decoded, before anything
-        is noted of them (heartbeats, arming, the vehicle's clock, pymavlink's own state).
+        respond: called with each of them as soon as its datagram is decoded, before the
+        next is read and before anything is noted of them (heartbeats, arming, the vehicle's
+        clock, pymavlink's own state): a lockstep answer leaves first.
         """
         self.heartbeat_if_due()
-        msgs = busy_wait(self._drain, min(self.busy_wait_s, timeout_s))
-        if not msgs:
+        drain = partial(self._drain, respond)
+        got = busy_wait(drain, min(self.busy_wait_s, timeout_s))
+        if not got:
             deadline = time.monotonic() + max(timeout_s, 1e-3)
-            while not msgs and (remaining := deadline - time.monotonic()) > 0:
+            while not got and (remaining := deadline - time.monotonic()) > 0:
                 self.master.select(min(remaining, 0.05))
-                msgs = self._drain()
-        # pymavlink's recv_msg has posted its own (posting twice does nothing); a signed
-        # link posts first, as posting may change the link id it signs with
-        signed = self._actuator_packer is None
-        if signed:
-            self._post(msgs)
-        accepted = [self._accept(m) for m in msgs]
-        if respond is not None:
-            for msg, ok in zip(msgs, accepted, strict=True):
-                if ok:
-                    respond(msg)
-        if not signed:
-            self._post(msgs)
+                got = drain()
+        if self._actuator_packer is not None:  # unsigned: see `_decoded`
+            self._post([msg for msg, _ in got])
         now = self.clock()
-        msgs = [m for m, ok in zip(msgs, accepted, strict=True) if self._note(m, ok, now)]
+        msgs = [msg for msg, accepted in got if self._note(msg, accepted, now)]
         self._check_alive(now)
         return msgs
+
+    def _drain(self, respond: Callable[[Message], None] | None) -> list[tuple[Message, bool]]:
+        """Every message that has arrived, without waiting, with whether it is the vehicle's."""
+        got: list[tuple[Message, bool]] = []
+        if self._datagrams:
+            while datagram := self.master.recv():
+                got += self._decoded(self._parse_datagram(datagram), respond)
+        else:
+            while (msg := self.master.recv_msg()) is not None:
+                got += self._decoded([msg], respond)
+        return got
+
+    def _decoded(
+        self, msgs: list[Message], respond: Callable[[Message], None] | None
+    ) -> list[tuple[Message, bool]]:
+        """Decoded messages, each with `_accept`'s verdict; the vehicle's go to respond.
+
+        pymavlink's recv_msg posts what it parses (posting twice does nothing); datagrams
+        are posted here on a signed link, before respond, as posting may change the link id
+        it signs with, and by `poll` after the answers on an unsigned one.
+        """
+        if self._actuator_packer is None:
+            self._post(msgs)
+        got = [(msg, self._accept(msg)) for msg in msgs]
+        if respond is not None:
+            for msg, accepted in got:
+                if accepted:
+                    respond(msg)
+        return got
 
     def _post(self, msgs: list[Message]) -> None:
         """pymavlink's bookkeeping of received messages (its per-system state, losses)."""
         for msg in msgs:
             self.master.post_message(msg)
-
-    def _drain(self) -> list[Message]:
-        """Every message that has arrived, without waiting."""
-        msgs: list[Message] = []
-        if self._datagrams:
-            while datagram := self.master.recv():
-                msgs += self._parse_datagram(datagram)
-        else:
-            while (msg := self.master.recv_msg()) is not None:
-                msgs.append(msg)
-        return msgs
 
     def _parse_datagram(self, datagram: bytes) -> list[Message]:
         """The frames of one UDP datagram, as `mavudp.recv_msg` would parse them.
