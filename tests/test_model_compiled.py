@@ -346,6 +346,23 @@ def test_command_switching_and_state_snapshot() -> None:
         plant.command_wrench([1.0, 2.0])
 
 
+def test_snapshot_after_advance_follows_a_new_command() -> None:
+    """The force terms the last advance left are dropped by a new command: the snapshot is
+    always that of the present state and wrench."""
+    plant = Plant(load_vehicle(VEHICLES / "bluerov2.toml"), dt_s=1e-3)
+    plant.command_thrust(np.full(6, 20.0))
+    plant.advance(0.05)
+    fresh = force_terms_compiled(
+        plant.x, plant.vehicle.L @ plant.thrusters.actual_n, plant.packed_params, np.zeros(6)
+    )
+    np.testing.assert_array_equal(plant.state().nu_dot, fresh[1])
+    wrench = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 5.0])
+    plant.command_wrench(wrench)
+    expected = force_terms_compiled(plant.x, wrench, plant.packed_params, np.zeros(6))
+    np.testing.assert_array_equal(plant.state().forces.thrust, wrench)
+    np.testing.assert_array_equal(plant.nu_dot(), expected[1])
+
+
 def test_navigation_vector_matches_the_reference_kinematics() -> None:
     rng = np.random.default_rng(7)
     q = rng.normal(size=4)

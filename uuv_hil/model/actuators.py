@@ -50,6 +50,12 @@ class ThrusterBank:
         return self.time_constant_s <= 0.0
 
     def advance(self, dt: float) -> np.ndarray:
-        """Actual forces after dt of lag (N)."""
-        self.actual_n = thruster_lag(self.actual_n, self.commanded_n, dt, self.time_constant_s)
+        """Actual forces after dt of lag (N). Without lag they are the commanded array itself
+        (`command` replaces it, nothing changes it in place), so the plant's L U, worked out
+        once per thrust array, is not redone every step."""
+        T = self.time_constant_s
+        if T > 0.0:
+            self.actual_n = thruster_lag(self.actual_n, self.commanded_n, dt, T)
+        else:
+            self.actual_n = self.commanded_n
         return self.actual_n

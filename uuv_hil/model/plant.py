@@ -4,7 +4,9 @@ No I/O and no clock: the caller (scenario runner, MAVLink endpoint, lockstep loo
 when to command and how far to advance, so the same plant serves every transport.
 Integration runs in the compiled kernel (`compiled.rk4_steps`); `advance` hands it a whole
 stretch of steps at once when nothing changes between them (no thruster lag, constant
-current), which is where most of the speed comes from.
+current), which is where most of the speed comes from. Such an advance also works out the
+force terms at the state it reaches, which `state` and `nu_dot` then read until a command
+changes them: a lockstep tick and a SITL frame both advance, then take the snapshot.
 """
 
 from __future__ import annotations
@@ -100,6 +102,11 @@ class Plant:
         self._wrench: np.ndarray | None = None
         self._tau_of: np.ndarray | None = None  # the thrust array _tau_value is L times
         self._tau_value = np.zeros(6)
+        # Thrust and current the same over every step: a stretch of steps is one call.
+        self._held = self.thrusters.lag_free and self.current.constant
+        # (F, nu_dot) at x with the present tau and current, left by the last advance;
+        # None once anything they depend on has changed.
+        self._forces: tuple[np.ndarray, np.ndarray] | None = None
         self.steps = 0
 
     @property
@@ -110,6 +117,7 @@ class Plant:
         """Drive the vehicle through its thrusters (N per thruster)."""
         self.thrusters.command(thrust_n)
         self._wrench = None
+        self._forces = None
 
     def command_wrench(self, tau: np.ndarray) -> None:
         """Apply an ideal body wrench [X Y Z K M N] directly (thesis 5.3.3), bypassing thrusters."""
@@ -117,6 +125,7 @@ class Plant:
         if tau.shape != (6,):
             raise ValueError(f"a wrench has 6 components [X Y Z K M N], got shape {tau.shape}")
         self._wrench = tau
+        self._forces = None
 
     def _tau(self) -> np.ndarray:
         """The body wrench now: the commanded one, or L U of the actual thrusts (worked out
@@ -141,13 +150,20 @@ class Plant:
     def advance(self, duration_s: float) -> None:
         """Advance by a whole number of steps covering duration_s (rounded to the step)."""
         n_steps = round(duration_s / self.dt_s)
-        if not (self.thrusters.lag_free and self.current.constant):
+        if not self._held:
             for _ in range(n_steps):
                 self.step()
         elif n_steps > 0:
             # Thrust and current are the same at every step: one advance stands for them all.
             self.thrusters.advance(self.dt_s)
-            self._integrate(n_steps, self._steady_current)
+            x = np.array(self.x, dtype=float)
+            tau = self._tau()
+            taken, bad, value, self._yaw = rk4_steps(
+                x, tau, self._steady_current, self.packed_params, self.dt_s, n_steps, self._yaw
+            )
+            # tau and the current stay as they were: the snapshot's force terms are these
+            self._forces = force_terms_compiled(x, tau, self.packed_params, self._steady_current)
+            self._commit(x, taken, bad, value)
 
     def _current_sample(self) -> np.ndarray:
         """[v_c, v_c_dot] (NED) now, as the kernel takes the current."""
@@ -162,26 +178,39 @@ class Plant:
         taken, bad, value, self._yaw = rk4_steps(
             x, self._tau(), current, self.packed_params, self.dt_s, n_steps, self._yaw
         )
-        self.x = x  # the last good state, also when a step diverged
+        self._forces = None
+        self._commit(x, taken, bad, value)
+
+    def _commit(self, x: np.ndarray, taken: int, bad: int, value: float) -> None:
+        """Take the kernel's x (the last good state, also when a step diverged); raise on
+        divergence."""
+        self.x = x
         self.steps += taken
         if bad >= 0:
             raise DivergenceError(self.time_s, STATE_COMPONENTS[bad], value)
 
+    def _force_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(F, nu_dot) at this instant: the last advance's, or one compiled call."""
+        if self._forces is None:
+            return force_terms_compiled(
+                self.x, self._tau(), self.packed_params, self._current_sample()
+            )
+        return self._forces
+
     def nu_dot(self) -> np.ndarray:
         """The body acceleration at this instant: `state().nu_dot` without the snapshot."""
-        return force_terms_compiled(
-            self.x, self._tau(), self.packed_params, self._current_sample()
-        )[1]
+        return self._force_terms()[1]
 
     def state(self) -> VehicleState:
         """The current snapshot, with the force terms and acceleration at this instant.
 
-        One compiled call (`compiled.force_terms_compiled`, held to `dynamics.force_terms`
-        by the tests): the snapshot is taken every control tick, on lockstep's critical path.
+        The force terms are the last advance's or one compiled call
+        (`compiled.force_terms_compiled`, held to `dynamics.force_terms` by the tests): the
+        snapshot is taken every control tick, on lockstep's critical path.
         """
         x = self.x
         current = self._current_sample()
-        F, nu_dot = force_terms_compiled(x, self._tau(), self.packed_params, current)
+        F, nu_dot = self._force_terms()
         if self.kinematics == "thesis":
             phi, theta = x[3], x[4]
             quaternion = quaternion_from_euler(*x[3:6])
