@@ -5,7 +5,8 @@ the BlueROV2 model; `sitl_builtin_realtime_factor`: the same binary at the same 
 and SIM_RATE_HZ on its own built-in submarine model (`--model vectored`), the firmware's
 cost alone. Both are read the same way, from the firmware's MAVLink: simulated time
 (ATTITUDE.time_boot_ms) over wall time, from `WARM_UP_S` of simulated time to the end,
-so process start-up does not count. `sitl_json_to_builtin_ratio` is their quotient.
+so process start-up does not count; each is the best of ROUNDS runs taken in turns.
+`sitl_json_to_builtin_ratio` is their quotient.
 
 The binary: --ardusub's lookup ($UUV_HIL_ARDUSUB), else the copy beside a development
 checkout (`DEVELOPMENT_ARDUSUB`, which tests/conftest.py uses too); without one the
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from uuv_hil.bench.lockstep import ROOT
+from uuv_hil.bench.lockstep import ROOT, ROUNDS
 from uuv_hil.bench.registry import Figures, measurement, target
 from uuv_hil.recording.mavlink_frames import split_frames
 from uuv_hil.sitl.firmware import (
@@ -123,16 +124,23 @@ def builtin_run(binary: Path, duration_s: float) -> float:
 
 @measurement("sitl")
 def sitl(quick: bool) -> Figures:
-    """Real ArduSub SITL: the JSON lockstep loop and the firmware's built-in model."""
+    """Real ArduSub SITL: the JSON lockstep loop and the firmware's built-in model.
+
+    Each is measured ROUNDS times, taking turns, and keeps its best, as the lockstep
+    figures are: another job on the machine only ever slows a run down.
+    """
     try:
         binary = find_ardusub(None, fallbacks=(DEVELOPMENT_ARDUSUB,))
     except FirmwareError as exc:
         print(f"uuv-hil bench: sitl skipped: {exc}", file=sys.stderr)
         return {}
     duration_s = 15.0 if quick else 40.0
+    json_factors, builtin_factors = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        json_factor = json_run(binary, duration_s, Path(tmp))
-    builtin_factor = builtin_run(binary, duration_s)
+        for _ in range(ROUNDS):
+            json_factors.append(json_run(binary, duration_s, Path(tmp)))
+            builtin_factors.append(builtin_run(binary, duration_s))
+    json_factor, builtin_factor = max(json_factors), max(builtin_factors)
     return {
         "sitl_json_realtime_factor": json_factor,
         "sitl_builtin_realtime_factor": builtin_factor,
