@@ -102,4 +102,11 @@ def regenerate(out: Path = GOLDEN) -> None:
 
 
 if __name__ == "__main__":
+    import argparse
+
+    argparse.ArgumentParser(
+        prog="python -m tests.test_thesis_golden",
+        description=f"Run the eleven thesis scenarios and rewrite {GOLDEN.relative_to(GOLDEN.parents[2])} "
+        "with their digests: only for a change meant to move the thesis runs.",
+    ).parse_args()
     regenerate()
