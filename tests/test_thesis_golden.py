@@ -106,7 +106,8 @@ if __name__ == "__main__":
 
     argparse.ArgumentParser(
         prog="python -m tests.test_thesis_golden",
-        description=f"Run the eleven thesis scenarios and rewrite {GOLDEN.relative_to(GOLDEN.parents[2])} "
-        "with their digests: only for a change meant to move the thesis runs.",
+        description=f"Run the eleven thesis scenarios and rewrite "
+        f"{GOLDEN.relative_to(GOLDEN.parents[2])} with their digests: only for a change "
+        "meant to move the thesis runs.",
     ).parse_args()
     regenerate()
