@@ -38,10 +38,10 @@ from firmware_stub.vehicle_math import (
     cross3,
     mat_t_vec,
     mat_vec,
+    pose_error,
     restoring_force_terms,
     rotation_rows,
     thruster_allocation,
-    wrap_angle_float,
 )
 
 
@@ -122,8 +122,7 @@ class PDController:
             R, T, T_inv = attitude_rows(phi, theta, psi)
             eta_dot = [*mat_vec(R, nu1), *mat_vec(T, omega)]
         r_eta, r_dot, r_ddot = reference.rows
-        error = [x - r for x, r in zip(eta_rows, r_eta, strict=True)]
-        error[3:] = [wrap_angle_float(e) for e in error[3:]]
+        error = pose_error(eta_rows, r_eta)
         # a = eta_r_ddot - k1 e - k2 e_dot, e_dot = eta_dot - eta_r_dot
         a = [
             r_ddot - k1 * e - k2 * (x_dot - r_dot)

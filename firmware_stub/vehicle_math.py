@@ -119,6 +119,14 @@ def wrap_angle_float(angle: float) -> float:
     return (angle + math.pi) % math.tau - math.pi
 
 
+def pose_error(eta: Sequence[float], reference: Sequence[float]) -> list[float]:
+    """e = eta - eta_r with the three angles wrapped to [-pi, pi), as floats: bit for bit
+    `eta - eta_r` with `wrap_angle` on the angles in numpy."""
+    error = [x - r for x, r in zip(eta, reference, strict=True)]
+    error[3:] = [wrap_angle_float(e) for e in error[3:]]
+    return error
+
+
 def allocation_matrix(positions: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Thrust configuration matrix L (6 x n), tau = L f (thesis eq. 4.48-4.50).
 

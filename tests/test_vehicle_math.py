@@ -17,6 +17,7 @@ from firmware_stub.vehicle_math import (
     euler_rate_matrix,
     mat_t_vec,
     mat_vec,
+    pose_error,
     restoring_forces,
     rotation_matrix,
     saturate_thrust,
@@ -130,3 +131,15 @@ def test_mat_t_vec_is_mat_vec_of_the_transpose_bit_for_bit() -> None:
         rows = tuple(map(tuple, rng.normal(0.0, 10.0, (3, 3)).tolist()))
         x = rng.normal(0.0, 10.0, 3).tolist()
         assert mat_t_vec(rows, x) == mat_vec(tuple(zip(*rows, strict=True)), x)
+
+
+def test_pose_error_is_numpys_bit_for_bit() -> None:
+    """eta - eta_r with the angles wrapped: the floats' answer is numpy's to the last bit,
+    angles many turns out included."""
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        eta, reference = rng.normal(0.0, 20.0, 6), rng.normal(0.0, 20.0, 6)
+        expected = eta - reference
+        expected[3:] = wrap_angle(expected[3:])
+        got = np.array(pose_error(eta.tolist(), reference.tolist()))
+        assert got.tobytes() == expected.tobytes()

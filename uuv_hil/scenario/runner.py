@@ -21,7 +21,7 @@ from firmware_stub.control_law import ConstantThrust, ControlLaw, Demand, LawOut
 from firmware_stub.controller import PDController
 from firmware_stub.hil import LockstepController
 from firmware_stub.mission import Mission
-from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, wrap_angle
+from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, pose_error
 from uuv_hil.hil.lockstep import LockstepOptions, LockstepSession
 from uuv_hil.model.plant import Plant, VehicleState
 from uuv_hil.recording.tee import DeferredSink, RunSink
@@ -100,6 +100,7 @@ class LockstepCommander(AbstractContextManager["LockstepCommander"]):
         self.rate_hz = scenario.control_rate_hz
         c = scenario.controller
         self.reference = None if c.reference_eta is None else np.asarray(c.reference_eta)
+        self._reference_rows = None if self.reference is None else self.reference.tolist()
 
     def __enter__(self) -> LockstepCommander:
         self.session.connect()
@@ -112,9 +113,9 @@ class LockstepCommander(AbstractContextManager["LockstepCommander"]):
         demand = self.session.exchange(tick, state, round(tick * 1e6 / self.rate_hz))
         if self.reference is None:
             return demand
-        error = state.eta - self.reference
-        error[3:] = wrap_angle(error[3:])
-        return replace(demand, reference_eta=self.reference, error_eta=error)
+        # on the tick's critical path: floats, and the Demand built at once (not `replace`)
+        error = np.array(pose_error(state.eta.tolist(), self._reference_rows))
+        return Demand(demand.wrench, demand.thrust_n, demand.apply_wrench, self.reference, error)
 
 
 def build_commander(
