@@ -156,14 +156,11 @@ class Plant:
         elif n_steps > 0:
             # Thrust and current are the same at every step: one advance stands for them all.
             self.thrusters.advance(self.dt_s)
-            x = np.array(self.x, dtype=float)
-            tau = self._tau()
-            taken, bad, value, self._yaw = rk4_steps(
-                x, tau, self._steady_current, self.packed_params, self.dt_s, n_steps, self._yaw
-            )
+            self._integrate(n_steps, self._steady_current)
             # tau and the current stay as they were: the snapshot's force terms are these
-            self._forces = force_terms_compiled(x, tau, self.packed_params, self._steady_current)
-            self._commit(x, taken, bad, value)
+            self._forces = force_terms_compiled(
+                self.x, self._tau(), self.packed_params, self._steady_current
+            )
 
     def _current_sample(self) -> np.ndarray:
         """[v_c, v_c_dot] (NED) now, as the kernel takes the current."""
@@ -179,12 +176,7 @@ class Plant:
             x, self._tau(), current, self.packed_params, self.dt_s, n_steps, self._yaw
         )
         self._forces = None
-        self._commit(x, taken, bad, value)
-
-    def _commit(self, x: np.ndarray, taken: int, bad: int, value: float) -> None:
-        """Take the kernel's x (the last good state, also when a step diverged); raise on
-        divergence."""
-        self.x = x
+        self.x = x  # the last good state, also when a step diverged
         self.steps += taken
         if bad >= 0:
             raise DivergenceError(self.time_s, STATE_COMPONENTS[bad], value)
