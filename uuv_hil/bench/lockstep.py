@@ -34,13 +34,14 @@ import tempfile
 import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager
+from functools import partial
 from pathlib import Path
 
 from mcap.reader import make_reader
 from pymavlink import mavutil
 
 from firmware_stub.link import DEFAULT_BUSY_WAIT_US, busy_wait
-from uuv_hil.bench.registry import Figures, measurement, target
+from uuv_hil.bench.registry import Figures, best_in_turns, measurement, target
 from uuv_hil.recording.schemas import TOPIC_STATE
 from uuv_hil.transport.udp import free_udp_port
 
@@ -49,7 +50,6 @@ CONTROL_RATE_HZ = 50.0
 CONTROLS = [0.1, -0.1, 0.2, 0.2] + [0.0] * 12
 FLOOR_START_S = 30.0  # to spawn the floor's controller process
 FLOOR_LIFETIME_S = 900.0  # it stops by itself after this, whatever happens
-ROUNDS = 3  # each figure is the best of this many runs, taken in turns
 
 # Hold 0.5 m depth with the PD, full model, realistic thrusters, as a HIL CI job would.
 SCENARIO = """
@@ -216,28 +216,30 @@ class PymavlinkFloor(AbstractContextManager["PymavlinkFloor"]):
 def lockstep(quick: bool) -> Figures:
     """Two-process lockstep over loopback UDP (uuv-hil run + firmware_stub) vs pymavlink.
 
-    Each of the four is measured three times, taking turns, and keeps its best: another
-    job on the machine only ever slows a run down, and taking turns spreads it over all.
+    Each of the four is the best of `best_in_turns`' rounds.
     """
     duration_s = 20.0 if quick else 120.0
     floor_ticks = round(duration_s * CONTROL_RATE_HZ)
-    floors, polling_floors, rates, lights = [], [], [], []
     with (
         PymavlinkFloor() as pymavlink,
         PymavlinkFloor(DEFAULT_BUSY_WAIT_US * 1e-6) as polling,
         tempfile.TemporaryDirectory(prefix="uuv-hil-") as tmp,
     ):
-        for _ in range(ROUNDS):
-            floors.append(pymavlink.run(floor_ticks))
-            polling_floors.append(polling.run(floor_ticks))
-            ticks, wall_s = lockstep_run(duration_s, Path(tmp), firmware_stub_command)
-            rates.append(ticks / wall_s)
-            light_ticks, light_wall_s = lockstep_run(
-                duration_s, Path(tmp), light_controller_command
-            )
-            lights.append(light_ticks / light_wall_s)
-    floor, polling_floor = max(floors), max(polling_floors)
-    rate, light = max(rates), max(lights)
+
+        def ticks_per_s(controller_command: Callable[[str], list[str]]) -> float:
+            ticks, wall_s = lockstep_run(duration_s, Path(tmp), controller_command)
+            return ticks / wall_s
+
+        best = best_in_turns(
+            {
+                "floor": partial(pymavlink.run, floor_ticks),
+                "polling_floor": partial(polling.run, floor_ticks),
+                "rate": partial(ticks_per_s, firmware_stub_command),
+                "light": partial(ticks_per_s, light_controller_command),
+            }
+        )
+    floor, polling_floor = best["floor"], best["polling_floor"]
+    rate, light = best["rate"], best["light"]
     return {
         "lockstep_ticks_per_s": rate,
         "lockstep_realtime_factor": rate / CONTROL_RATE_HZ,

@@ -21,6 +21,7 @@ from typing import Any
 
 Figures = dict[str, float]
 _COMPARE = {">=": operator.ge, "<=": operator.le}
+ROUNDS = 3  # a rate is the best of this many runs, taken in turns (`best_in_turns`)
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,17 @@ def target(figure: str, op: str, bound: float, summary: str) -> None:
     if op not in _COMPARE:
         raise ValueError(f"target op must be one of {tuple(_COMPARE)}, got {op!r}")
     TARGETS.append(Target(figure, op, bound, summary))
+
+
+def best_in_turns(runs: dict[str, Callable[[], float]], rounds: int = ROUNDS) -> Figures:
+    """Each run's best figure (the highest) over `rounds` rounds of all of them, taking
+    turns: another job on the machine only ever slows a run down, and taking turns spreads
+    it over all."""
+    figures: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(rounds):
+        for name, run in runs.items():
+            figures[name].append(run())
+    return {name: max(values) for name, values in figures.items()}
 
 
 def judge(figures: Figures) -> dict[str, dict[str, Any]]:

@@ -21,12 +21,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from uuv_hil.bench.lockstep import ROOT, ROUNDS
-from uuv_hil.bench.registry import Figures, measurement, target
+from uuv_hil.bench.lockstep import ROOT
+from uuv_hil.bench.registry import Figures, best_in_turns, measurement, target
 from uuv_hil.recording.mavlink_frames import split_frames
 from uuv_hil.sitl.firmware import (
     ArduSubProcess,
@@ -126,8 +127,7 @@ def builtin_run(binary: Path, duration_s: float) -> float:
 def sitl(quick: bool) -> Figures:
     """Real ArduSub SITL: the JSON lockstep loop and the firmware's built-in model.
 
-    Each is measured ROUNDS times, taking turns, and keeps its best, as the lockstep
-    figures are: another job on the machine only ever slows a run down.
+    Each is the best of `best_in_turns`' rounds, as the lockstep figures are.
     """
     try:
         binary = find_ardusub(None, fallbacks=(DEVELOPMENT_ARDUSUB,))
@@ -135,12 +135,14 @@ def sitl(quick: bool) -> Figures:
         print(f"uuv-hil bench: sitl skipped: {exc}", file=sys.stderr)
         return {}
     duration_s = 15.0 if quick else 40.0
-    json_factors, builtin_factors = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(ROUNDS):
-            json_factors.append(json_run(binary, duration_s, Path(tmp)))
-            builtin_factors.append(builtin_run(binary, duration_s))
-    json_factor, builtin_factor = max(json_factors), max(builtin_factors)
+        best = best_in_turns(
+            {
+                "json": partial(json_run, binary, duration_s, Path(tmp)),
+                "builtin": partial(builtin_run, binary, duration_s),
+            }
+        )
+    json_factor, builtin_factor = best["json"], best["builtin"]
     return {
         "sitl_json_realtime_factor": json_factor,
         "sitl_builtin_realtime_factor": builtin_factor,
