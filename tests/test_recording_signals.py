@@ -149,3 +149,29 @@ def test_a_signal_during_a_write_waits_for_the_record_to_be_whole(
             m.message for _, c, _, m in reader.iter_decoded_messages() if c.topic == "/events"
         ]
     assert events == ["written whole"]
+
+
+@pytest.mark.parametrize(
+    ("sig", "raised"), [(signal.SIGTERM, SystemExit), (signal.SIGINT, KeyboardInterrupt)]
+)
+def test_a_signal_inside_compiled_code_leaves_as_the_signal(
+    sig: int, raised: type[BaseException]
+) -> None:
+    """A numba kernel that was boxing its result when the handler raised returns a
+    SystemError caused by the signal's exception (as force_terms_compiled did under a
+    SIGTERM in tests/test_sitl_json.py); the guard's block ends with the signal's own."""
+    guard = SignalGuard()
+
+    def kernel_interrupted() -> None:
+        try:
+            os.kill(os.getpid(), sig)
+        except BaseException as exc:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from exc
+
+    with pytest.raises(raised) as caught, guard.raise_on_sigterm():
+        kernel_interrupted()
+    assert caught.value.__cause__ is None
+    if raised is SystemExit:
+        assert caught.value.code == 128 + sig
+    with pytest.raises(SystemError), guard.raise_on_sigterm():
+        raise SystemError("any other SystemError stays one")

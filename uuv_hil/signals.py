@@ -37,8 +37,10 @@ class SignalGuard(threading.local):
         """Inside the block, SIGTERM raises SystemExit(143) so `finally` and `with` clean up.
 
         Ctrl-C still raises KeyboardInterrupt. Both wait for a guarded write in progress to
-        finish, so a log is never torn. Only the main thread can install signal handlers;
-        elsewhere this does nothing.
+        finish, so a log is never torn. A signal that lands while compiled code (a numba
+        kernel boxing its result) is calling back into Python comes back from it as a
+        SystemError caused by that exception: leaving the block, it is the signal's again.
+        Only the main thread can install signal handlers; elsewhere this does nothing.
         """
         if threading.current_thread() is not threading.main_thread():
             yield self
@@ -54,6 +56,10 @@ class SignalGuard(threading.local):
         previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGTERM, signal.SIGINT)}
         try:
             yield self
+        except SystemError as exc:
+            if isinstance(exc.__cause__, KeyboardInterrupt | SystemExit):
+                raise exc.__cause__ from None
+            raise
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
