@@ -162,16 +162,23 @@ def test_a_signal_inside_compiled_code_leaves_as_the_signal(
     SIGTERM in tests/test_sitl_json.py); the guard's block ends with the signal's own."""
     guard = SignalGuard()
 
-    def kernel_interrupted() -> None:
+    def unpickle_interrupted() -> None:
         try:
             os.kill(os.getpid(), sig)
         except BaseException as exc:
+            raise SystemError("_numba_unpickle returned a result with an exception set") from exc
+
+    def kernel_interrupted() -> None:
+        try:
+            unpickle_interrupted()
+        except SystemError as exc:
             raise SystemError("CPUDispatcher returned a result with an exception set") from exc
 
-    with pytest.raises(raised) as caught, guard.raise_on_sigterm():
-        kernel_interrupted()
-    assert caught.value.__cause__ is None
-    if raised is SystemExit:
-        assert caught.value.code == 128 + sig
+    for interrupted in (unpickle_interrupted, kernel_interrupted):  # wrapped once, twice
+        with pytest.raises(raised) as caught, guard.raise_on_sigterm():
+            interrupted()
+        assert caught.value.__cause__ is None
+        if raised is SystemExit:
+            assert caught.value.code == 128 + sig
     with pytest.raises(SystemError), guard.raise_on_sigterm():
         raise SystemError("any other SystemError stays one")

@@ -39,7 +39,8 @@ class SignalGuard(threading.local):
         Ctrl-C still raises KeyboardInterrupt. Both wait for a guarded write in progress to
         finish, so a log is never torn. A signal that lands while compiled code (a numba
         kernel boxing its result) is calling back into Python comes back from it as a
-        SystemError caused by that exception: leaving the block, it is the signal's again.
+        SystemError caused by that exception (or by a SystemError that is): leaving the
+        block, it is the signal's again.
         Only the main thread can install signal handlers; elsewhere this does nothing.
         """
         if threading.current_thread() is not threading.main_thread():
@@ -57,9 +58,18 @@ class SignalGuard(threading.local):
         try:
             yield self
         except SystemError as exc:
-            if isinstance(exc.__cause__, KeyboardInterrupt | SystemExit):
-                raise exc.__cause__ from None
-            raise
+            signalled = _signal_under(exc)
+            if signalled is None:
+                raise
+            raise signalled from None
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+
+
+def _signal_under(exc: SystemError) -> KeyboardInterrupt | SystemExit | None:
+    """The signal's exception at the root of a chain of SystemErrors, or None."""
+    cause = exc.__cause__
+    while isinstance(cause, SystemError):
+        cause = cause.__cause__
+    return cause if isinstance(cause, KeyboardInterrupt | SystemExit) else None
