@@ -142,6 +142,7 @@ def test_a_signal_during_a_write_waits_for_the_record_to_be_whole(
     recorder._writer.add_messages = signalled_mid_write
     with pytest.raises(raised), guard.raise_on_sigterm():
         recorder.event(0.25, "info", "written whole")
+        recorder.flush()  # records are held, then written to the MCAP writer together
     recorder.close()
     with (tmp_path / "x.mcap").open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])

@@ -50,6 +50,7 @@ from uuv_hil.signals import SignalGuard
 CHUNK_SIZE_BYTES = 128 * 1024  # uncompressed; Rerun and Foxglove read 64-256 KiB chunks well
 FLUSH_INTERVAL_S = 0.5  # wall time between chunk closes (the spec asks for <= 1 s)
 MAX_CHUNK_SPAN_NS = 1_000_000_000  # simulation time one chunk may span
+HELD_WRITES = 64  # record sets held before they are committed to the writer (a few ticks')
 EVENT_SOURCE = "uuv-hil"
 STATE_LOG_RATE_HZ = 50.0  # vehicle state samples per simulated second in a session's log
 _TOPIC_TYPES: dict[str, Any] = {
@@ -120,7 +121,7 @@ class Recorder:
         self.path = Path(path)
         self.program = program
         self.failure: OSError | None = None  # the write that failed; nothing written after
-        self._last_s: float | None = None  # simulated time of the last record handed over
+        self._last_s: float | None = None  # simulated time of the last record committed
         self._on_disk_s: float | None = None  # ... and of the last one in a whole chunk
         self._vehicle = vehicle
         self._lock = threading.RLock()
@@ -143,6 +144,7 @@ class Recorder:
                 self._file.close()
             raise ConfigError(path, "--log", f"cannot write the log ({exc.strerror})") from None
         self._sequence = dict.fromkeys(self._channels.values(), 0)
+        self._held: list[tuple[float, int, Sequence[tuple[int, bytes]]]] = []
         self._write(0.0, [self._record(schemas.TOPIC_TF, encoding.static_world_tf())])
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_periodically, daemon=True)
@@ -208,37 +210,58 @@ class Recorder:
         return self._channels[topic], message.SerializeToString()
 
     def _write(self, time_s: float, records: Sequence[tuple[int, bytes]]) -> None:
-        """Append records, in order, all at the log time of time_s.
+        """Hand records over, in order, all at the log time of time_s and one publish time
+        (now: records logged together are published together).
 
-        One lock and the signal guard for the lot: records logged together (a state's four
-        topics) are never split by a chunk close, and a signal waits for the last of them.
+        They are held, and committed to the MCAP writer HELD_WRITES calls at a time and
+        before every chunk close (`_commit`), so the disk gets what it got before: one pass
+        over a few ticks' records, under one signal guard, costs less than a pass per call,
+        and a lockstep simulator logs on its every tick.
         """
-        log_ns = schemas.log_time_ns(time_s)
-        with self._lock, self._guard:
+        with self._lock:
             if self._closed:
                 raise RuntimeError(f"{self.path}: recorder is closed")
             if self.failure is not None:
                 return
+            self._held.append((time_s, time.time_ns(), records))
+            self.message_count += len(records)
+            if len(self._held) >= HELD_WRITES:
+                self._commit()
+
+    def _commit(self) -> None:
+        """Write the held records to the MCAP writer (caller holds the lock), a group at a
+        time: one signal guard for the lot, so a signal never splits a group (a state's four
+        topics), and a chunk never spans over MAX_CHUNK_SPAN_NS of log time."""
+        held, self._held = self._held, []
+        if self.failure is not None:
+            return
+        writer, sequences = self._writer, self._sequence
+        with self._guard:
             try:
-                if self._chunk_start_ns is None:
-                    self._chunk_start_ns = log_ns
-                elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
-                    self._flush()
-                    self._chunk_start_ns = log_ns
-                sequences, batch = self._sequence, []
-                for channel, data in records:
-                    sequence = sequences[channel]
-                    sequences[channel] = sequence + 1
-                    batch.append((channel, data, sequence))
-                # records written together are published together
-                self._writer.add_messages(log_ns, time.time_ns(), batch)
+                for time_s, publish_ns, records in held:
+                    log_ns = schemas.log_time_ns(time_s)
+                    if self._chunk_start_ns is None:
+                        self._chunk_start_ns = log_ns
+                    elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
+                        self._close_chunk()
+                        self._chunk_start_ns = log_ns
+                    batch = []
+                    for channel, data in records:
+                        sequence = sequences[channel]
+                        sequences[channel] = sequence + 1
+                        batch.append((channel, data, sequence))
+                    writer.add_messages(log_ns, publish_ns, batch)
+                    self._last_s = time_s
             except OSError as exc:
                 self._fail(exc)
-                return
-            self.message_count += len(records)
-            self._last_s = time_s
 
     def _flush(self) -> None:
+        """Commit what is held and put it on disk (caller holds the lock)."""
+        self._commit()
+        if self.failure is None:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
         self._writer.close_chunk()
         self._file.flush()
         self._chunk_start_ns = None
@@ -262,15 +285,20 @@ class Recorder:
         return f"cannot write the log {self.path} ({why}): {ends}; the run goes on without it"
 
     def _flush_periodically(self) -> None:
-        while not self._stop.wait(FLUSH_INTERVAL_S):
-            with self._lock:
-                if self._closed or self.failure is not None:
-                    return
-                try:
-                    self._flush()
-                except OSError as exc:
-                    self._fail(exc)
-                    return
+        while not self._stop.wait(FLUSH_INTERVAL_S) and self.flush():
+            pass
+
+    def flush(self) -> bool:
+        """Put every record logged so far on disk (done every FLUSH_INTERVAL_S anyway);
+        False once the log is closed or could not be written."""
+        with self._lock:
+            if self._closed or self.failure is not None:
+                return False
+            try:
+                self._flush()
+            except OSError as exc:
+                self._fail(exc)
+            return self.failure is None
 
     def state(self, state: VehicleState, pwm_us: np.ndarray | None = None) -> None:
         """Log a plant snapshot: /vehicle/state, /tf, /vehicle/pose and /vehicle/thrusters.
