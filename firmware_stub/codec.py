@@ -249,24 +249,70 @@ class _Layout:
         self.crc_extra = bytes([message_class.crc_extra])
         self.arguments = tuple((starts[o], lengths[o]) for o in message_class.orders)
 
-    def message(self, payload: bytes) -> Message:
-        """The message of a payload, trailing zeros trimmed (at most `size` bytes)."""
-        values = self.unpack(payload + bytes(self.size - len(payload)))
+    def values(self, payload: bytes) -> tuple:
+        """The payload's values in wire order, trailing zeros trimmed (at most `size` bytes)."""
+        return self.unpack(payload + bytes(self.size - len(payload)))
+
+    def message(self, values: tuple) -> Message:
+        """The message of a payload's values (`values`)."""
         return self.message_class(
             *[values[i] if n == 1 else list(values[i : i + n]) for i, n in self.arguments]
         )
 
 
 # The messages of a lockstep tick, both ways (docs/lockstep.md).
+_POSITION = _Layout(mavlink.MAVLink_local_position_ned_message)
+_STATE = _Layout(mavlink.MAVLink_hil_state_quaternion_message)
 _FAST = {
-    cls.id: _Layout(cls)
-    for cls in (
-        mavlink.MAVLink_heartbeat_message,
-        mavlink.MAVLink_local_position_ned_message,
-        mavlink.MAVLink_hil_state_quaternion_message,
-        mavlink.MAVLink_hil_actuator_controls_message,
+    layout.message_class.id: layout
+    for layout in (
+        _Layout(mavlink.MAVLink_heartbeat_message),
+        _POSITION,
+        _STATE,
+        _Layout(mavlink.MAVLink_hil_actuator_controls_message),
     )
 }
+
+# A frame found by `_frame`: its layout, where it starts, where its CRC is, the CRC, its header
+_Frame = tuple[_Layout, int, int, int, tuple]
+
+
+def _frame(data: bytes, start: int) -> _Frame | None:
+    """The frame at data[start:] when it is a whole unsigned MAVLink 2 frame of `_FAST`'s
+    messages with a good CRC; else None."""
+    end = len(data)
+    if end - start < _FRAME_MIN or data[start] != mavlink.PROTOCOL_MARKER_V2:
+        return None
+    header = _HEADER.unpack_from(data, start)
+    length, incompat, layout = header[1], header[2], _FAST.get(header[7] | header[8] << 16)
+    crc_at = start + _HEADER_LEN + length
+    if incompat or layout is None or length > layout.size or crc_at + 2 > end:
+        return None
+    (crc,) = _CRC.unpack_from(data, crc_at)
+    if _checksum(data[start + 1 : crc_at], layout.crc_extra) != crc:
+        return None
+    return layout, start, crc_at, crc, header
+
+
+def _message(data: bytes, frame: _Frame, values: tuple) -> Message:
+    """The message of a frame (`_frame`) and its payload's values, as pymavlink's
+    `MAVLink.decode` makes it, raw bytes and header included."""
+    layout, start, crc_at, crc, header = frame
+    _, length, _, compat, seq, sysid, compid, id_low, id_high = header
+    msg = layout.message(values)
+    msgbuf = bytearray(data[start : crc_at + 2])
+    msg._msgbuf = msgbuf
+    msg._payload = msgbuf[6:-2]  # sic: pymavlink's offset, a MAVLink 1 header's length
+    msg._crc = crc
+    msg._header = mavlink.MAVLink_header(
+        id_low | id_high << 16, 0, compat, length, seq, sysid, compid
+    )
+    return msg
+
+
+def _payload(data: bytes, frame: _Frame) -> tuple:
+    """A frame's payload values in wire order."""
+    return frame[0].values(data[frame[1] + _HEADER_LEN : frame[2]])
 
 
 def decode_frames(data: bytes) -> list[Message] | None:
@@ -277,39 +323,106 @@ def decode_frames(data: bytes) -> list[Message] | None:
     msgs = []
     start, end = 0, len(data)
     while start < end:
-        if end - start < _FRAME_MIN or data[start] != mavlink.PROTOCOL_MARKER_V2:
+        frame = _frame(data, start)
+        if frame is None:
             return None
-        _, length, incompat, compat, seq, sysid, compid, id_low, id_high = _HEADER.unpack_from(
-            data, start
-        )
-        msgid = id_low | id_high << 16
-        layout = _FAST.get(msgid)
-        crc_at = start + _HEADER_LEN + length
-        if incompat or layout is None or length > layout.size or crc_at + 2 > end:
-            return None
-        (crc,) = _CRC.unpack_from(data, crc_at)
-        if _checksum(data[start + 1 : crc_at], layout.crc_extra) != crc:
-            return None
-        msg = layout.message(data[start + _HEADER_LEN : crc_at])
-        msgbuf = bytearray(data[start : crc_at + 2])
-        msg._msgbuf = msgbuf
-        msg._payload = msgbuf[6:-2]  # sic: pymavlink's offset, a MAVLink 1 header's length
-        msg._crc = crc
-        msg._header = mavlink.MAVLink_header(msgid, 0, compat, length, seq, sysid, compid)
-        msgs.append(msg)
-        start = crc_at + 2
+        msgs.append(_message(data, frame, _payload(data, frame)))
+        start = frame[2] + 2
     return msgs or None
+
+
+class LockstepTick:
+    """One unsigned lockstep tick, LOCAL_POSITION_NED then HIL_STATE_QUATERNION, as the
+    payloads' floats, so that the answer is computed before any pymavlink message object is
+    built; `messages` builds them (`decode_frames`'s) for everything else done with a tick."""
+
+    __slots__ = ("_data", "_frames", "_messages", "position", "state")
+
+    def __init__(self, data: bytes, frames: tuple[_Frame, _Frame]) -> None:
+        self._data, self._frames = data, frames
+        self._messages: list[Message] | None = None
+        # LOCAL_POSITION_NED: time_boot_ms x y z vx vy vz
+        self.position = _payload(data, frames[0])
+        # HIL_STATE_QUATERNION: time_usec q0..q3 rollspeed pitchspeed yawspeed lat lon alt ...
+        self.state = _payload(data, frames[1])
+
+    @property
+    def time_usec(self) -> int:
+        return self.state[0]
+
+    @property
+    def position_ned(self) -> tuple[float, float, float]:
+        return self.position[1:4]
+
+    @property
+    def velocity_ned(self) -> tuple[float, float, float]:
+        return self.position[4:7]
+
+    @property
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """attitude_quaternion, scalar first."""
+        return self.state[1:5]
+
+    @property
+    def rates(self) -> tuple[float, float, float]:
+        """rollspeed, pitchspeed, yawspeed: p q r."""
+        return self.state[5:8]
+
+    def messages(self) -> list[Message]:
+        """The tick's two messages, as `decode_frames` makes them (built once)."""
+        if self._messages is None:
+            position, state = self._frames
+            self._messages = [
+                _message(self._data, position, self.position),
+                _message(self._data, state, self.state),
+            ]
+        return self._messages
+
+
+def decode_tick(data: bytes, sysid: int) -> LockstepTick | None:
+    """The datagram as a `LockstepTick` when it is exactly one from system sysid (both frames
+    whole, unsigned, MAVLink 2, good CRCs); otherwise None (`decode_frames` may take it)."""
+    position = _frame(data, 0)
+    if position is None or position[0] is not _POSITION or position[4][5] != sysid:
+        return None
+    state = _frame(data, position[2] + 2)
+    if state is None or state[0] is not _STATE or state[4][5] != sysid:
+        return None
+    if state[2] + 2 != len(data):
+        return None
+    return LockstepTick(data, (position, state))
+
+
+def _parser_idle(parser: mavlink.MAVLink) -> bool:
+    """Whether a pymavlink parser may leave a datagram to this module's decoders: it does
+    not sign, has no callback and holds no bytes of earlier data."""
+    return parser.signing.secret_key is None and parser.callback is None and not parser.buf_len()
+
+
+def _received(parser: mavlink.MAVLink, data: bytes, n_frames: int) -> None:
+    """The parser's counters advanced as its own parsing of data would."""
+    parser.total_bytes_received += len(data)
+    parser.total_packets_received += n_frames
+    parser.have_prefix_error = False
 
 
 def decode_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Message] | None:
     """`decode_frames` on behalf of a pymavlink parser, its counters advanced as its own
     parsing would; None when the parser must parse data itself (it signs, has a callback, or
     holds bytes of earlier data, or `decode_frames` declines)."""
-    if parser.signing.secret_key is not None or parser.callback is not None or parser.buf_len():
+    if not _parser_idle(parser):
         return None
     msgs = decode_frames(data)
     if msgs is not None:
-        parser.total_bytes_received += len(data)
-        parser.total_packets_received += len(msgs)
-        parser.have_prefix_error = False
+        _received(parser, data, len(msgs))
     return msgs
+
+
+def decode_tick_datagram(parser: mavlink.MAVLink, data: bytes, sysid: int) -> LockstepTick | None:
+    """`decode_tick` on behalf of a pymavlink parser, as `decode_datagram`."""
+    if not _parser_idle(parser):
+        return None
+    tick = decode_tick(data, sysid)
+    if tick is not None:
+        _received(parser, data, 2)
+    return tick

@@ -44,6 +44,13 @@ from firmware_stub.vehicle_math import (
     thruster_allocation,
 )
 
+State = list[float] | np.ndarray  # eta or nu: floats (a lockstep tick's) or an array
+
+
+def floats(values: State) -> list[float]:
+    """values as a list of floats, without a numpy round trip when they are one already."""
+    return values if type(values) is list else np.asarray(values, dtype=float).tolist()
+
 
 @dataclass(frozen=True)
 class Reference:
@@ -100,8 +107,8 @@ class PDController:
 
     def update(
         self,
-        eta: np.ndarray,
-        nu: np.ndarray,
+        eta: State,
+        nu: State,
         reference: Reference,
         active: np.ndarray | None = None,
     ) -> ControlOutput:
@@ -111,8 +118,7 @@ class PDController:
         (restoring force included) is 0, so no thruster pushes along it (the body axis
         of that DOF; the same for a vehicle near level). None: all six active.
         """
-        eta_rows = np.asarray(eta, dtype=float).tolist()
-        nu_rows = np.asarray(nu, dtype=float).tolist()
+        eta_rows, nu_rows = floats(eta), floats(nu)
         phi, theta, psi = eta_rows[3:]
         nu1, omega = nu_rows[:3], nu_rows[3:]
         if self.thesis_kinematics:
@@ -170,11 +176,13 @@ def scale_into_limits(vehicle: Vehicle, g: np.ndarray, thrust_n: np.ndarray) -> 
     the same force, their unequal lever arms (0.145 m, 0.135 m) pitch it over.
     """
     low, high = -vehicle.thrust_curve.max_reverse_n, vehicle.thrust_curve.max_forward_n
-    # np.minimum(np.maximum(h, low), high) (NaN stays NaN), without min and max calls
-    hold = [high if h > high else low if h < low else h for h in (vehicle.L_pinv @ g).tolist()]
-    correction = [u - h for u, h in zip(thrust_n.tolist(), hold, strict=True)]
+    hold = (vehicle.L_pinv @ g).tolist()
+    correction = thrust_n.tolist()
     scale = 1.0
-    for h, c in zip(hold, correction, strict=True):
+    for i, h in enumerate(hold):  # one pass: hold, correction, and the s each allows
+        # np.minimum(np.maximum(h, low), high) (NaN stays NaN), without min and max calls
+        h = hold[i] = high if h > high else low if h < low else h
+        c = correction[i] = correction[i] - h
         # the s at which this thruster reaches the limit it heads for
         reach = (high - h) / c if c > 0 else (low - h) / c if c < 0 else 1.0
         if reach < scale:

@@ -18,7 +18,7 @@ from enum import StrEnum
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import encode_demand
+from firmware_stub.codec import LockstepTick, encode_demand
 from firmware_stub.control_law import Demand, PDLaw
 from firmware_stub.hil import LockstepController
 from firmware_stub.link import LinkError, VehicleLink
@@ -387,11 +387,15 @@ def serve_lockstep(
     link: VehicleLink, controller: LockstepController, duration_s: float | None = None
 ) -> None:
     """Answer the simulator's ticks (docs/lockstep.md) until duration_s (or for ever); each
-    answer goes out before the link notes what came (`VehicleLink.poll`'s respond)."""
+    answer goes out before the link notes what came (`VehicleLink.poll`'s respond), a plain
+    tick's before its messages are even built (answer_tick)."""
 
     def respond(msg: Message) -> None:
         controller.respond(msg, link)
 
+    def answer_tick(tick: LockstepTick) -> None:
+        controller.answer_tick(tick, link)
+
     start = link.clock()
     while duration_s is None or link.clock() - start < duration_s:
-        link.poll(0.5, respond)
+        link.poll(0.5, respond, answer_tick)

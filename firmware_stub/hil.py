@@ -10,9 +10,10 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import actuator_controls_message, demand_fields
+from firmware_stub.codec import LockstepTick, actuator_controls_message, demand_fields
 from firmware_stub.control_law import ControlLaw, Demand
-from firmware_stub.telemetry import Sources, StateEstimate
+from firmware_stub.controller import State
+from firmware_stub.telemetry import Sources, StateEstimate, lockstep_state
 from firmware_stub.vehicle import Vehicle
 
 # A lockstep tick is LOCAL_POSITION_NED (position, NED velocity) then HIL_STATE_QUATERNION
@@ -104,8 +105,21 @@ class LockstepController:
         if msg.get_type() != "HIL_STATE_QUATERNION":
             return
         e = self.estimate
-        self.last_demand = self.law.demand(msg.time_usec * 1e-6, e.eta, e.nu)
-        replies.send_actuator_controls(demand_fields(self.last_demand, self.vehicle, msg.time_usec))
+        self._answer(msg.time_usec, e.eta, e.nu, replies)
+
+    def answer_tick(self, tick: LockstepTick, replies: Replies) -> None:
+        """`respond` to a tick's two messages, the answer computed from its payloads' floats
+        (the law gets eta and nu as float lists) before their message objects are built:
+        the same answer, sooner, and the same estimate after."""
+        eta, nu = lockstep_state(tick.position_ned, tick.velocity_ned, tick.quaternion, tick.rates)
+        self._answer(tick.time_usec, eta, nu, replies)
+        for msg in tick.messages():
+            self.estimate.update(msg)
+
+    def _answer(self, time_usec: int, eta: State, nu: State, replies: Replies) -> None:
+        """The HIL_ACTUATOR_CONTROLS of the law's demand at the tick's time, echoing it."""
+        self.last_demand = self.law.demand(time_usec * 1e-6, eta, nu)
+        replies.send_actuator_controls(demand_fields(self.last_demand, self.vehicle, time_usec))
 
     def receive(self, msg: Message) -> list[Message]:
         """The replies to msg (`respond`), as messages."""

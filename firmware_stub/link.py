@@ -8,7 +8,8 @@ With a signing key every frame is signed and unsigned or wrongly signed ones are
 sent nothing for that long (the simulator or the autopilot died, or the link did). With
 `busy_wait_s` (lockstep), `poll` polls for that long before it sleeps (see `busy_wait`); with
 `respond` it hands each of the vehicle's messages on before its own bookkeeping, so that a
-lockstep answer leaves as soon as it is computed.
+lockstep answer leaves as soon as it is computed; with `answer_tick` too, a lockstep tick
+is handed on before even its message objects are built.
 """
 
 from __future__ import annotations
@@ -29,8 +30,10 @@ from firmware_stub.codec import (
     CONTROLLER_COMPID,
     CONTROLLER_SYSID,
     FramePacker,
+    LockstepTick,
     actuator_controls_message,
     decode_datagram,
+    decode_tick_datagram,
 )
 from firmware_stub.hil import (
     arm_command,
@@ -154,16 +157,22 @@ class VehicleLink:
         mav.total_bytes_sent += len(frame)
 
     def poll(
-        self, timeout_s: float, respond: Callable[[Message], None] | None = None
+        self,
+        timeout_s: float,
+        respond: Callable[[Message], None] | None = None,
+        answer_tick: Callable[[LockstepTick], None] | None = None,
     ) -> list[Message]:
         """Messages from the vehicle: waits up to timeout_s for the first, then drains.
 
         respond: called with each of them as soon as its datagram is decoded, before the
         next is read and before anything is noted of them (heartbeats, arming, the vehicle's
         clock, pymavlink's own state): a lockstep answer leaves first.
+        answer_tick: called instead of respond with a datagram that is exactly one unsigned
+        lockstep tick of the vehicle's (`decode_tick`), before its messages are built; it
+        does what respond would do with them.
         """
         self.heartbeat_if_due()
-        drain = partial(self._drain, respond)
+        drain = partial(self._drain, respond, answer_tick)
         got = busy_wait(drain, min(self.busy_wait_s, timeout_s))
         if not got:
             deadline = time.monotonic() + max(timeout_s, 1e-3)
@@ -177,16 +186,38 @@ class VehicleLink:
         self._check_alive(now)
         return msgs
 
-    def _drain(self, respond: Callable[[Message], None] | None) -> list[tuple[Message, bool]]:
+    def _drain(
+        self,
+        respond: Callable[[Message], None] | None,
+        answer_tick: Callable[[LockstepTick], None] | None,
+    ) -> list[tuple[Message, bool]]:
         """Every message that has arrived, without waiting, with whether it is the vehicle's."""
         got: list[tuple[Message, bool]] = []
         if self._datagrams:
             while datagram := self.master.recv():
-                got += self._decoded(self._parse_datagram(datagram), respond)
+                got += self._datagram(datagram, respond, answer_tick)
         else:
             while (msg := self.master.recv_msg()) is not None:
                 got += self._decoded([msg], respond)
         return got
+
+    def _datagram(
+        self,
+        datagram: bytes,
+        respond: Callable[[Message], None] | None,
+        answer_tick: Callable[[LockstepTick], None] | None,
+    ) -> list[tuple[Message, bool]]:
+        """One UDP datagram's messages (`_decoded`), a lockstep tick of the vehicle's handed
+        to answer_tick first when there is one."""
+        master = self.master
+        if master.first_byte:
+            master.auto_mavlink_version(datagram)
+        if answer_tick is not None:
+            tick = decode_tick_datagram(master.mav, datagram, self.target_system)
+            if tick is not None:
+                answer_tick(tick)
+                return [(msg, self._accept(msg)) for msg in tick.messages()]
+        return self._decoded(self._parse_datagram(datagram), respond)
 
     def _decoded(
         self, msgs: list[Message], respond: Callable[[Message], None] | None
@@ -219,10 +250,7 @@ class VehicleLink:
         They are dropped before the next datagram is parsed, so that they cannot swallow it.
         A lockstep tick's frames are decoded without pymavlink's parser (`decode_datagram`).
         """
-        master = self.master
-        if master.first_byte:
-            master.auto_mavlink_version(datagram)
-        parser = master.mav
+        parser = self.master.mav
         msgs = decode_datagram(parser, datagram)
         if msgs is None:
             msgs = []

@@ -24,14 +24,14 @@ the controller can tell a stale one.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from firmware_stub.codec import ned_from_lat_lon
-from firmware_stub.vehicle_math import mat_t_vec, rotation_rows
+from firmware_stub.vehicle_math import Vec3, mat_t_vec, rotation_rows
 
 ATTITUDE_SOURCES = ("ATTITUDE", "HIL_STATE_QUATERNION")
 DEPTH_SOURCES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION")
@@ -72,15 +72,36 @@ class Sources:
         return f"depth from {self.depth or 'nothing'}, position from {self.position or 'nothing'}"
 
 
-def euler_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """[phi, theta, psi] (rad) of a unit quaternion, scalar first (ZYX convention)."""
-    return np.array(
-        [
-            math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z)))),
-            math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-        ]
+def euler_angles(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """phi, theta, psi (rad) of a unit quaternion, scalar first (ZYX convention)."""
+    return (
+        math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+        math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z)))),
+        math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
     )
+
+
+def euler_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """[phi, theta, psi] (rad) of a unit quaternion (`euler_angles`)."""
+    return np.array(euler_angles(w, x, y, z))
+
+
+def body_velocity(euler: Sequence[float], velocity_ned: Sequence[float]) -> Vec3:
+    """[u v w] = R^T v_ned: the NED velocity in the body frame of attitude euler."""
+    return mat_t_vec(rotation_rows(*euler), velocity_ned)
+
+
+def lockstep_state(
+    position_ned: Sequence[float],
+    velocity_ned: Sequence[float],
+    quaternion: Sequence[float],
+    rates: Sequence[float],
+) -> tuple[list[float], list[float]]:
+    """eta, nu as floats from one lockstep tick (`firmware_stub.codec.LockstepTick`):
+    bit for bit a `StateEstimate`'s eta and nu after the tick's two messages, with depth
+    and position from LOCAL_POSITION_NED (`firmware_stub.hil.LockstepController`)."""
+    euler = euler_angles(*quaternion)
+    return [*position_ned, *euler], [*body_velocity(euler, velocity_ned), *rates]
 
 
 class StateEstimate:
@@ -119,8 +140,8 @@ class StateEstimate:
 
     @property
     def nu(self) -> np.ndarray:
-        R = rotation_rows(*self.euler.tolist())
-        return np.array([*mat_t_vec(R, self.velocity_ned.tolist()), *self.rates.tolist()])
+        velocity = body_velocity(self.euler.tolist(), self.velocity_ned.tolist())
+        return np.array([*velocity, *self.rates.tolist()])
 
     def update(self, msg: Any, received_s: float = 0.0) -> None:
         """Take what a message says about the state (other messages are ignored)."""
