@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from firmware_stub.codec import FramePacker, decode_datagram, decode_frames
+from firmware_stub.codec import (
+    FramePacker,
+    decode_datagram,
+    decode_frames,
+    decode_tick,
+    decode_tick_datagram,
+)
 from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, sign
 from uuv_hil.transport.link import frame_parser
 
@@ -28,14 +34,17 @@ def _everything(msg: mavlink.MAVLink_message) -> list:
     return sorted((name, repr(value)) for name, value in attributes.items())
 
 
-def _random_frame(rng: np.random.Generator, message_class: type) -> bytes:
-    """A frame of random payload bytes (any bit pattern: NaN, inf, subnormals) from a random
-    sender, the payload's tail zeroed at random so that MAVLink 2 trims it."""
+def _random_frame(
+    rng: np.random.Generator, message_class: type, sender: tuple[int, int] | None = None
+) -> bytes:
+    """A frame of random payload bytes (any bit pattern: NaN, inf, subnormals) from sender
+    (system, component; random if None), the payload's tail zeroed at random so that
+    MAVLink 2 trims it."""
     size = message_class.unpacker.size
     payload = bytearray(rng.integers(0, 256, size, dtype=np.uint8).tobytes())
     zeros = int(rng.integers(0, size + 1)) if rng.random() < 0.5 else 0
     payload[size - zeros :] = bytes(zeros)
-    encoder = mavlink.MAVLink(None, *rng.integers(0, 256, 2).tolist())
+    encoder = mavlink.MAVLink(None, *(sender or rng.integers(0, 256, 2).tolist()))
     encoder.seq = int(rng.integers(0, 256))
     return FramePacker(message_class, encoder).pack(*message_class.unpacker.unpack(payload))
 
@@ -106,3 +115,72 @@ def test_decode_datagram_counts_as_pymavlink_and_leaves_signed_parsers_alone() -
     busy = frame_parser()
     busy.parse_char(datagram[:4])  # an earlier datagram's bytes still in its buffer
     assert decode_datagram(busy, datagram) is None
+
+
+def test_a_random_tick_decodes_to_its_payloads_and_pymavlinks_messages() -> None:
+    """`decode_tick`: the payloads' values as pymavlink reads them, the messages as it makes
+    them, and the parser counted as if it had parsed the datagram."""
+    rng = np.random.default_rng(17)
+    position, state = TICK_MESSAGES[1], TICK_MESSAGES[2]
+    for _ in range(500):
+        sysid, compid = rng.integers(0, 256, 2).tolist()
+        datagram = _random_frame(rng, position, (sysid, compid)) + _random_frame(
+            rng, state, (sysid, compid)
+        )
+        expected = frame_parser().parse_buffer(datagram)
+        fast, reference = frame_parser(), frame_parser()
+        tick = decode_tick_datagram(fast, datagram, sysid)
+        reference.parse_buffer(datagram)
+        assert fast.total_packets_received == reference.total_packets_received == 2
+        assert fast.total_bytes_received == reference.total_bytes_received
+        assert [_everything(m) for m in tick.messages()] == [_everything(m) for m in expected]
+        lpn, hsq = expected
+        got = [tick.time_usec, tick.position_ned, tick.velocity_ned, tick.quaternion, tick.rates]
+        want = [
+            hsq.time_usec,
+            (lpn.x, lpn.y, lpn.z),
+            (lpn.vx, lpn.vy, lpn.vz),
+            tuple(hsq.attitude_quaternion),
+            (hsq.rollspeed, hsq.pitchspeed, hsq.yawspeed),
+        ]
+        assert repr(got) == repr(want)
+        assert decode_tick(datagram, (sysid + 1) % 256) is None  # another system's
+
+
+def _state_message() -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_hil_state_quaternion_message(
+        1000, [1.0, 0.0, 0.0, 0.0], 0.1, 0.2, 0.3, 1, 2, 3, 4, 5, 6, 0, 0, 7, 8, 9
+    )
+
+
+def _tick_datagram() -> bytes:
+    """A tick from system 1: `_tick_frame` then a HIL_STATE_QUATERNION."""
+    return _tick_frame() + bytes(_state_message().pack(mavlink.MAVLink(None, 1, 1)))
+
+
+_POSITION_LEN = len(_tick_frame())  # where a tick's HIL_STATE_QUATERNION frame starts
+
+
+@pytest.mark.parametrize(
+    "datagram",
+    [
+        pytest.param(_tick_datagram()[:-1], id="partial"),
+        pytest.param(_tick_datagram() + _tick_frame(), id="a third frame"),
+        pytest.param(_tick_frame() + _tick_frame(), id="two positions"),
+        pytest.param(
+            _tick_datagram()[_POSITION_LEN:] + _tick_datagram()[:_POSITION_LEN], id="state first"
+        ),
+        pytest.param(_tick_datagram()[:-1] + b"\x00", id="bad crc"),
+        pytest.param(
+            _tick_frame() + bytes(_state_message().pack(mavlink.MAVLink(None, 2, 1))),
+            id="state from another system",
+        ),
+        pytest.param(_signed_frame() + _tick_datagram()[_POSITION_LEN:], id="signed"),
+    ],
+)
+def test_what_is_not_exactly_one_tick_is_no_tick(datagram: bytes) -> None:
+    assert decode_tick(_tick_datagram(), 1) is not None
+    assert decode_tick(datagram, 1) is None
+    parser = frame_parser()
+    assert decode_tick_datagram(parser, datagram, 1) is None
+    assert parser.total_bytes_received == 0
