@@ -104,6 +104,9 @@ class PDController:
         self._d_quad = vehicle.damping_quadratic.tolist()
         self._r_G = vehicle.r_G_m.tolist()
         self._r_B = vehicle.r_B_m.tolist()
+        # zipped once: fewer iterables for the per-tick comprehensions to walk
+        self._gains = tuple(zip(self._k1, self._k2, strict=True))
+        self._model = tuple(zip(self._m, self._d_lin, self._d_quad, strict=True))
 
     def update(
         self,
@@ -132,8 +135,8 @@ class PDController:
         # a = eta_r_ddot - k1 e - k2 e_dot, e_dot = eta_dot - eta_r_dot
         a = [
             r_ddot - k1 * e - k2 * (x_dot - r_dot)
-            for r_ddot, k1, e, k2, x_dot, r_dot in zip(
-                r_ddot, self._k1, error, self._k2, eta_dot, r_dot, strict=True
+            for r_ddot, (k1, k2), e, x_dot, r_dot in zip(
+                r_ddot, self._gains, error, eta_dot, r_dot, strict=True
             )
         ]
         if self.thesis_kinematics:
@@ -146,8 +149,8 @@ class PDController:
         # tau = M nu_dot_d + D(nu) nu + g(eta), D(nu) = diag(d_lin + d_quad |nu|)
         wrench_rows = [
             m * n_dot + (d_lin + d_quad * abs(n)) * n + g_i
-            for m, n_dot, d_lin, d_quad, n, g_i in zip(
-                self._m, nu_dot_d, self._d_lin, self._d_quad, nu_rows, g, strict=True
+            for (m, d_lin, d_quad), n_dot, n, g_i in zip(
+                self._model, nu_dot_d, nu_rows, g, strict=True
             )
         ]
         if active is not None:
