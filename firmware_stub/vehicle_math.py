@@ -81,6 +81,16 @@ def _rotation(cphi: float, sphi: float, cth: float, sth: float, psi: float) -> M
     )
 
 
+def quaternion_rotation_rows(w: float, x: float, y: float, z: float) -> Mat3:
+    """R_b^n(q) of a unit quaternion q = [w x y z] (scalar first; Fossen 2011 eq. 2.72), as
+    rows of floats."""
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """R_b^n (thesis eq. 4.9) as a matrix."""
     return np.array(rotation_rows(phi, theta, psi))

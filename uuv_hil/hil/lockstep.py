@@ -17,7 +17,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.codec import (
@@ -35,7 +34,7 @@ from firmware_stub.codec import (
 from firmware_stub.control_law import Demand
 from firmware_stub.signing import SIGNATURE_REFUSED, SigningKey, describe_refused, new_signing, sign
 from firmware_stub.vehicle import Vehicle
-from uuv_hil.model.kinematics import rotation_from_quaternion
+from firmware_stub.vehicle_math import mat_vec, quaternion_rotation_rows
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.faults import FaultyLink, LinkFaults
@@ -84,16 +83,14 @@ def tick_fields(state: VehicleState, time_usec: int) -> tuple[tuple, tuple]:
     coarser position for controllers that read only it). The second is the tick's last
     frame: the one to answer.
     """
-    v_ned = _velocity_ned(state).tolist()
+    quaternion, nu = state.quaternion.tolist(), state.nu.tolist()
+    # v_ned = R_b^n(q) v on floats (numpy's 3 x 3 product costs more than the tick's
+    # arithmetic; it rounds its last bit differently, which float32 and cm/s never show)
+    v_ned = mat_vec(quaternion_rotation_rows(*quaternion), nu[:3])
     position = state.eta[:3].tolist()
     local_position = (time_usec // 1000, *position, *v_ned)
     hil_state = hil_state_fields(
-        time_usec,
-        state.quaternion.tolist(),
-        state.nu[3:].tolist(),
-        position,
-        v_ned,
-        state.nu_dot[:3].tolist(),
+        time_usec, quaternion, nu[3:], position, v_ned, state.nu_dot[:3].tolist()
     )
     return local_position, hil_state
 
@@ -125,10 +122,6 @@ class TickPacker:
             return [pack_message(msg, self.encoder) for msg in state_messages(state, time_usec)]
         local_position, hil_state = tick_fields(state, time_usec)
         return [self._packers[0].pack(*local_position), self._packers[1].pack(*hil_state)]
-
-
-def _velocity_ned(state: VehicleState) -> np.ndarray:
-    return rotation_from_quaternion(state.quaternion) @ state.nu[:3]
 
 
 class LockstepSession:

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from firmware_stub.vehicle_math import quaternion_rotation_rows
+
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion of R = Rz(psi) Ry(theta) Rx(phi) (Fossen 2011 eq. 2.79, inverted)."""
@@ -33,14 +35,7 @@ def _floats(v: np.ndarray | list[float]) -> list[float]:
 
 def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     """R_b^n(q) (Fossen 2011 eq. 2.72)."""
-    w, x, y, z = _floats(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(quaternion_rotation_rows(*_floats(q)))
 
 
 def specific_force(R: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, g: float) -> np.ndarray:

@@ -42,12 +42,15 @@ class FrameHeader(NamedTuple):
     def name(self) -> str:
         if self.version == 0:
             return "BAD_DATA"
-        message_type = mavlink.mavlink_map.get(self.msgid)
-        return message_type.msgname if message_type else f"UNKNOWN_{self.msgid}"
+        return _NAMES.get(self.msgid) or f"UNKNOWN_{self.msgid}"
+
+
+_NAMES = {msgid: message_type.msgname for msgid, message_type in mavlink.mavlink_map.items()}
 
 
 def split_frames(data: bytes) -> list[FrameHeader]:
     """The frames in data, in order; anything that is not a whole frame becomes BAD_DATA."""
+    data = bytes(data)  # slices of bytes are bytes: each frame's raw and payload
     frames: list[FrameHeader] = []
     i, bad_start = 0, None
     while i < len(data):
@@ -89,8 +92,8 @@ def _frame_at(data: bytes, i: int) -> FrameHeader | None:
         end += _SIGNATURE_LEN
     if end > len(data):
         return None
-    payload = bytes(data[i + header_len : i + header_len + length])
-    return FrameHeader(bytes(data[i:end]), version, msgid, seq, sysid, compid, payload)
+    payload = data[i + header_len : i + header_len + length]
+    return FrameHeader(data[i:end], version, msgid, seq, sysid, compid, payload)
 
 
 def statustext(frame: FrameHeader) -> tuple[str, str]:
@@ -145,6 +148,8 @@ class FrameEvents:
     Recorder and the live viewer both use it, so the log and the live view list the same
     events.
     """
+
+    MSGIDS = frozenset((MSGID_STATUSTEXT, MSGID_HEARTBEAT))  # the only frames that are events
 
     def __init__(self) -> None:
         self._status: dict[tuple[int, int], VehicleStatus] = {}

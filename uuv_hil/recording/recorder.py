@@ -346,6 +346,7 @@ class Recorder:
         if self.failure is not None:
             return
         records = []
+        channel, event_ids = self._channels[topic], FrameEvents.MSGIDS
         with self._lock:  # one message object, filled in place for every frame
             message = self._frame_message
             message.time_s, message.direction, message.endpoint = time_s, direction, endpoint
@@ -353,9 +354,10 @@ class Recorder:
                 message.raw, message.msgid, message.name = frame.raw, frame.msgid, frame.name
                 message.sysid, message.compid, message.seq = frame.sysid, frame.compid, frame.seq
                 message.mavlink_version = frame.version
-                records.append(self._record(topic, message))
-                for level, text, source in self._frame_events.events(frame, direction, time_s):
-                    records.append(self._log_record(time_s, level, text, source))
+                records.append((channel, message.SerializeToString()))
+                if frame.msgid in event_ids:
+                    for level, text, source in self._frame_events.events(frame, direction, time_s):
+                        records.append(self._log_record(time_s, level, text, source))
             if records:
                 self._write(time_s, records)
 
