@@ -60,8 +60,13 @@ def int16(value: float) -> int:
 
 
 def int16s(values: Sequence[float], scale: float) -> list[int]:
-    """`int16(v * scale)` of each value (the tick packs six)."""
-    return [int16(v * scale) for v in values]
+    """`int16(v * scale)` of each value (the tick packs six): clamped only when one is out of
+    range, which a tick's velocities and accelerations almost never are (a third the cost)."""
+    rounded = [round(v * scale) for v in values]
+    for r in rounded:
+        if not -32768 <= r <= 32767:
+            return [min(max(r, -32768), 32767) for r in rounded]
+    return rounded
 
 
 def lat_lon_from_ned(

@@ -94,3 +94,16 @@ def test_frame_checksums_with_and_without_fastcrc(fastcrc: bool, monkeypatch) ->
     (decoded,) = codec.decode_frames(frame)
     assert decoded.controls == message.controls
     assert codec.decode_frames(frame[:-1] + bytes([frame[-1] ^ 1])) is None  # a bad CRC
+
+
+def test_int16_fields_round_and_clamp_like_int16_of_each() -> None:
+    """HIL_STATE_QUATERNION's cm/s and mG fields: rounded, clamped to int16 only when out of
+    range (the fast common case and the clamped one give `int16` of each value)."""
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        values = (rng.normal(0.0, 1.0, 6) * rng.choice([1.0, 1e2, 1e4], 6)).tolist()
+        scale = float(rng.choice([100.0, codec.MG_PER_M_S2]))
+        assert codec.int16s(values, scale) == [codec.int16(v * scale) for v in values]
+    assert codec.int16s([400.0, -400.0, 1.234, 0.005, -0.005, 327.67], 100) == [
+        32767, -32768, 123, 0, 0, 32767
+    ]  # fmt: skip

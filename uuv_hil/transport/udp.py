@@ -164,11 +164,11 @@ class UdpLink:
 
     def receive(self, timeout_s: float) -> bytes | None:
         if timeout_s <= 0:
-            self._socket.setblocking(False)
+            self._nonblocking()
             return self._receive_now()
         busy_s = min(self.busy_wait_s, timeout_s)
         if busy_s > 0:
-            self._socket.setblocking(False)
+            self._nonblocking()
             data = busy_wait(self._receive_now, busy_s)
             if data is not None or busy_s >= timeout_s:
                 return data
@@ -179,6 +179,12 @@ class UdpLink:
         except TimeoutError:
             return None
         return data
+
+    def _nonblocking(self) -> None:
+        """The socket non-blocking: one fcntl only when a timed wait left it blocking (a
+        lockstep tick's receive is non-blocking, the syscall would be on every tick)."""
+        if self._socket.gettimeout() != 0.0:
+            self._socket.setblocking(False)
 
     def _receive_now(self) -> bytes | None:
         """A datagram that has arrived, or None (the socket is non-blocking)."""
