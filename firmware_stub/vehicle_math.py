@@ -91,6 +91,16 @@ def quaternion_rotation_rows(w: float, x: float, y: float, z: float) -> Mat3:
     )
 
 
+def quaternion_euler(w: float, x: float, y: float, z: float) -> Vec3:
+    """[phi, theta, psi] (rad, ZYX) of a unit quaternion, scalar first; psi in (-pi, pi]
+    (Fossen 2011 eq. 2.86), as floats."""
+    return (
+        math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+        math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z)))),
+        math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
+    )
+
+
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """R_b^n (thesis eq. 4.9) as a matrix."""
     return np.array(rotation_rows(phi, theta, psi))

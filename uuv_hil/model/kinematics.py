@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from firmware_stub.vehicle_math import quaternion_rotation_rows
+from firmware_stub.vehicle_math import quaternion_euler, quaternion_rotation_rows
 
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -50,12 +50,8 @@ def specific_force(R: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, g: float) 
 
 
 def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (Fossen 2011 eq. 2.86)."""
-    w, x, y, z = _floats(q)
-    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z))))
-    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([phi, theta, psi])
+    """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (`quaternion_euler`)."""
+    return np.array(quaternion_euler(*_floats(q)))
 
 
 def quaternion_rate(q: np.ndarray, omega: np.ndarray) -> np.ndarray:

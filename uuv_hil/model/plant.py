@@ -16,14 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_stub.vehicle import Vehicle
+from firmware_stub.vehicle_math import quaternion_euler
 from uuv_hil.model.actuators import ThrusterBank
 from uuv_hil.model.compiled import force_terms_compiled, pack_params, rk4_steps
 from uuv_hil.model.current import CurrentModel, OceanCurrent
 from uuv_hil.model.dynamics import STATE_SIZE, ForceTerms, model_params
-from uuv_hil.model.kinematics import (
-    euler_from_quaternion,
-    quaternion_from_euler,
-)
+from uuv_hil.model.kinematics import quaternion_from_euler
 
 STATE_COMPONENTS = ("x", "y", "z", "q0", "q1", "q2", "q3", "u", "v", "w", "p", "q", "r")
 
@@ -201,17 +199,18 @@ class Plant:
         snapshot is taken every control tick, on lockstep's critical path.
         """
         x = self.x
+        xs = x.tolist()  # floats: arithmetic on numpy scalars costs several times more
         current = self._current_sample()
         F, nu_dot = self._force_terms()
         if self.kinematics == "thesis":
-            phi, theta = x[3], x[4]
-            quaternion = quaternion_from_euler(*x[3:6])
+            phi, theta = xs[3], xs[4]
+            quaternion = quaternion_from_euler(*xs[3:6])
         else:
-            phi, theta, _ = euler_from_quaternion(x[3:7])
+            phi, theta, _ = quaternion_euler(*xs[3:7])
             quaternion = x[3:7].copy()
         return VehicleState(
             time_s=self.time_s,
-            eta=np.array([x[0], x[1], x[2], phi, theta, self._yaw]),
+            eta=np.array([xs[0], xs[1], xs[2], phi, theta, self._yaw]),
             nu=x[7:13].copy(),
             nu_dot=nu_dot,
             quaternion=quaternion,
