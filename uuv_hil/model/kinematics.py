@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from firmware_stub.vehicle_math import quaternion_euler, quaternion_rotation_rows
+
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion of R = Rz(psi) Ry(theta) Rx(phi) (Fossen 2011 eq. 2.79, inverted)."""
@@ -33,14 +35,7 @@ def _floats(v: np.ndarray | list[float]) -> list[float]:
 
 def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     """R_b^n(q) (Fossen 2011 eq. 2.72)."""
-    w, x, y, z = _floats(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(quaternion_rotation_rows(*_floats(q)))
 
 
 def specific_force(R: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, g: float) -> np.ndarray:
@@ -55,12 +50,8 @@ def specific_force(R: np.ndarray, nu: np.ndarray, nu_dot: np.ndarray, g: float) 
 
 
 def euler_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (Fossen 2011 eq. 2.86)."""
-    w, x, y, z = _floats(q)
-    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z))))
-    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([phi, theta, psi])
+    """[phi, theta, psi] (rad) of a unit quaternion; psi in (-pi, pi] (`quaternion_euler`)."""
+    return np.array(quaternion_euler(*_floats(q)))
 
 
 def quaternion_rate(q: np.ndarray, omega: np.ndarray) -> np.ndarray:
