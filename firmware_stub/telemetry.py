@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from firmware_stub.codec import ned_from_lat_lon
-from firmware_stub.vehicle_math import Vec3, mat_t_vec, rotation_rows
+from firmware_stub.vehicle_math import Vec3, mat_t_vec, quaternion_euler, rotation_rows
 
 ATTITUDE_SOURCES = ("ATTITUDE", "HIL_STATE_QUATERNION")
 DEPTH_SOURCES = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "HIL_STATE_QUATERNION")
@@ -72,18 +72,9 @@ class Sources:
         return f"depth from {self.depth or 'nothing'}, position from {self.position or 'nothing'}"
 
 
-def euler_angles(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """phi, theta, psi (rad) of a unit quaternion, scalar first (ZYX convention)."""
-    return (
-        math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-        math.asin(max(-1.0, min(1.0, 2 * (w * y - x * z)))),
-        math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-    )
-
-
 def euler_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """[phi, theta, psi] (rad) of a unit quaternion (`euler_angles`)."""
-    return np.array(euler_angles(w, x, y, z))
+    """[phi, theta, psi] (rad) of a unit quaternion, scalar first (`quaternion_euler`)."""
+    return np.array(quaternion_euler(w, x, y, z))
 
 
 def body_velocity(euler: Sequence[float], velocity_ned: Sequence[float]) -> Vec3:
@@ -100,7 +91,7 @@ def lockstep_state(
     """eta, nu as floats from one lockstep tick (`firmware_stub.codec.LockstepTick`):
     bit for bit a `StateEstimate`'s eta and nu after the tick's two messages, with depth
     and position from LOCAL_POSITION_NED (`firmware_stub.hil.LockstepController`)."""
-    euler = euler_angles(*quaternion)
+    euler = quaternion_euler(*quaternion)
     return [*position_ned, *euler], [*body_velocity(euler, velocity_ned), *rates]
 
 
