@@ -181,6 +181,8 @@ def decode_demand(msg: Message, vehicle: Vehicle) -> Demand:
 # The lockstep tick's frames are packed (`FramePacker`) and decoded (`decode_frames`) here in a
 # few struct calls instead, to the same bytes and the same message objects
 # (tests/test_frame_packer.py, tests/test_fast_decode.py); anything else goes through pymavlink.
+# The controller reads a tick's payloads before it builds any message object (`decode_tick`):
+# its answer needs a dozen floats, the objects cost twice what the rest of the decoding does.
 
 _HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, msgid 24 bit
 _CRC = struct.Struct("<H")
