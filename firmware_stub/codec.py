@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -270,14 +271,10 @@ class _Layout:
 # The messages of a lockstep tick, both ways (docs/lockstep.md).
 _POSITION = _Layout(mavlink.MAVLink_local_position_ned_message)
 _STATE = _Layout(mavlink.MAVLink_hil_state_quaternion_message)
+_ACTUATORS = _Layout(mavlink.MAVLink_hil_actuator_controls_message)
 _FAST = {
     layout.message_class.id: layout
-    for layout in (
-        _Layout(mavlink.MAVLink_heartbeat_message),
-        _POSITION,
-        _STATE,
-        _Layout(mavlink.MAVLink_hil_actuator_controls_message),
-    )
+    for layout in (_Layout(mavlink.MAVLink_heartbeat_message), _POSITION, _STATE, _ACTUATORS)
 }
 
 # A frame found by `_frame`: its layout, where it starts, where its CRC is, the CRC, its header
@@ -398,6 +395,30 @@ def decode_tick(data: bytes, sysid: int) -> LockstepTick | None:
     if state[2] + 2 != len(data):
         return None
     return LockstepTick(data, (position, state))
+
+
+class LockstepAnswer(NamedTuple):
+    """What the simulator reads of a tick's answer, HIL_ACTUATOR_CONTROLS."""
+
+    time_usec: int
+    flags: int
+    controls: tuple[float, ...]  # 16
+
+
+def answer_of(msg: Message) -> LockstepAnswer:
+    """The answer a HIL_ACTUATOR_CONTROLS message carries."""
+    return LockstepAnswer(msg.time_usec, msg.flags, tuple(msg.controls))
+
+
+def decode_answer(data: bytes) -> LockstepAnswer | None:
+    """The datagram as a `LockstepAnswer` when it is exactly one whole unsigned MAVLink 2
+    HIL_ACTUATOR_CONTROLS frame with a good CRC, read from its payload without building
+    pymavlink's message (the simulator's side of `decode_tick`); otherwise None."""
+    frame = _frame(data, 0)
+    if frame is None or frame[0] is not _ACTUATORS or frame[2] + 2 != len(data):
+        return None
+    values = _payload(data, frame)  # wire order: time_usec, flags, controls[16], mode
+    return LockstepAnswer(values[0], values[1], values[2:18])
 
 
 def _parser_idle(parser: mavlink.MAVLink) -> bool:

@@ -11,6 +11,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from firmware_stub.codec import (
     FramePacker,
+    answer_of,
+    decode_answer,
     decode_datagram,
     decode_frames,
     decode_tick,
@@ -184,3 +186,25 @@ def test_what_is_not_exactly_one_tick_is_no_tick(datagram: bytes) -> None:
     parser = frame_parser()
     assert decode_tick_datagram(parser, datagram, 1) is None
     assert parser.total_bytes_received == 0
+
+
+def test_an_answer_datagram_reads_as_pymavlinks_message_and_nothing_else_does() -> None:
+    """decode_answer: exactly one whole unsigned HIL_ACTUATOR_CONTROLS frame gives its
+    time_usec, flags and controls, bit for bit pymavlink's; any other datagram gives None."""
+    rng = np.random.default_rng(21)
+    actuators = mavlink.MAVLink_hil_actuator_controls_message
+    for _ in range(500):
+        frame = _random_frame(rng, actuators)
+        (msg,) = frame_parser().parse_buffer(frame)
+        answer = decode_answer(frame)
+        # repr: floats bit for bit, NaN equal to NaN (random payloads hold NaNs)
+        assert repr(answer) == repr(answer_of(msg))
+        assert repr(tuple(answer)) == repr((msg.time_usec, msg.flags, tuple(msg.controls)))
+        other = _random_frame(rng, TICK_MESSAGES[int(rng.integers(0, 3))])
+        broken = bytearray(frame)
+        broken[-1] ^= 0xFF  # its CRC
+        for not_one_answer in (frame + frame, frame + other, other, frame[:-1], bytes(broken)):
+            assert decode_answer(not_one_answer) is None
+    signed = mavlink.MAVLink(None, 255, 191)
+    sign(signed, new_signing(SigningKey(Path("k"), key_from_passphrase("k"))))
+    assert decode_answer(bytes(actuators(1, [0.0] * 16, 0, 0).pack(signed))) is None

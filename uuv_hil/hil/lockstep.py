@@ -25,7 +25,10 @@ from firmware_stub.codec import (
     VEHICLE_COMPID,
     VEHICLE_SYSID,
     FramePacker,
-    decode_demand,
+    LockstepAnswer,
+    answer_of,
+    decode_answer,
+    decode_controls,
     decode_frames,
     hil_state_fields,
     hil_state_message,
@@ -218,11 +221,11 @@ class LockstepSession:
                 self.ticks_retransmitted += sent == 1
                 sent += 1
                 continue
-            for msg in self._handle_all(data, tick):
-                if msg.time_usec == time_usec:
-                    return decode_demand(msg, self.vehicle)
+            for answer in self._handle_all(data, tick):
+                if answer.time_usec == time_usec:
+                    return decode_controls(answer.controls, answer.flags, self.vehicle)
                 self.stale_answers += 1
-                self._last_stale_usec = msg.time_usec
+                self._last_stale_usec = answer.time_usec
 
     def finish(self) -> None:
         """Tell the controller the run is over: the vehicle disarms. Log what lossy
@@ -263,27 +266,32 @@ class LockstepSession:
             "do both sides use the same --signing-key?"
         )
 
-    def _handle_all(self, data: bytes, tick: int | None) -> list[Message]:
+    def _handle_all(self, data: bytes, tick: int | None) -> list[LockstepAnswer]:
         """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them."""
         self._log("to_vehicle", data)
-        answers = []
-        # Each datagram on its own parser: a corrupted length byte drops its own datagram,
-        # never swallows the next. An unsigned tick's answer needs none (`decode_frames`).
-        msgs = decode_frames(data) if self._signing is None else None
-        if msgs is None:
-            msgs = frame_parser(self._signing).parse_buffer(data) or []
-        for msg in msgs:
-            kind = msg.get_type()
-            if kind == "HIL_ACTUATOR_CONTROLS":
-                answers.append(msg)
-            elif kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
-                self.refused_frames += 1
-                self._last_refusal = describe_refused(bytes(msg.data))
-            elif kind == "HEARTBEAT" and self._controller is None:
-                self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
-                self._send(self._heartbeat())
-            elif kind in ("COMMAND_LONG", "COMMAND_INT"):
-                self._command(msg, tick)
+        # An unsigned tick's answer is read from its payload (`decode_answer`), anything
+        # else parsed: each datagram on its own parser, so that a corrupted length byte
+        # drops its own datagram and never swallows the next.
+        answer = decode_answer(data) if self._signing is None else None
+        if answer is not None:
+            answers = [answer]
+        else:
+            answers = []
+            msgs = decode_frames(data) if self._signing is None else None
+            if msgs is None:
+                msgs = frame_parser(self._signing).parse_buffer(data) or []
+            for msg in msgs:
+                kind = msg.get_type()
+                if kind == "HIL_ACTUATOR_CONTROLS":
+                    answers.append(answer_of(msg))
+                elif kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
+                    self.refused_frames += 1
+                    self._last_refusal = describe_refused(bytes(msg.data))
+                elif kind == "HEARTBEAT" and self._controller is None:
+                    self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
+                    self._send(self._heartbeat())
+                elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+                    self._command(msg, tick)
         self._refusals.update(self.time_s, self.refused_frames, self._last_refusal)
         return answers
 
