@@ -7,7 +7,9 @@ constructor dicts or CopyFrom, and a lockstep tick logs four of these.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -49,6 +51,63 @@ def state_message(state: VehicleState) -> Message:
     terms.current_inertia.extend(forces.current_inertia.tolist())
     message.current_ned_m_s.extend(state.current_ned_m_s.tolist())
     return message
+
+
+def _varint(n: int) -> bytes:
+    """Base-128 varint of a non-negative int (protobuf wire format)."""
+    out = bytearray()
+    while n > 0x7F:
+        out.append(n & 0x7F | 0x80)
+        n >>= 7
+    out.append(n)
+    return bytes(out)
+
+
+def _key(message_type: Any, name: str, nbytes: int | None = None) -> bytes:
+    """A field's key: a double's (nbytes None), or a length-delimited field's (packed
+    doubles, a message) and then its length."""
+    number = message_type.DESCRIPTOR.fields_by_name[name].number
+    if nbytes is None:
+        return _varint(number << 3 | 1)
+    return _varint(number << 3 | 2) + _varint(nbytes)
+
+
+# /vehicle/state is logged on a lockstep run's every tick. With the model's sizes (eta, nu,
+# nu_dot 6, the quaternion 4, five 6-vectors of forces, the current 3) its bytes are its
+# values' bytes between fixed keys: half of what `state_message` and upb's SerializeToString
+# cost (tests/test_log_records.py holds them to upb's: zeros, -0.0, NaN).
+_STATE, _FORCES = schemas.VehicleStateMsg, type(schemas.VehicleStateMsg().forces)
+_DOUBLE = struct.Struct("<d")
+_ZERO_DOUBLE = bytes(8)  # proto3 leaves a double out when its bits are all zero (not -0.0)
+_STATE_TIME, _STATE_DEPTH = _key(_STATE, "time_s"), _key(_STATE, "depth_m")
+_ETA, _NU, _NU_DOT = (_key(_STATE, name, 48) for name in ("eta", "nu", "nu_dot"))
+_QUATERNION, _CURRENT = _key(_STATE, "quaternion", 32), _key(_STATE, "current_ned_m_s", 24)
+_TERMS = [_key(_FORCES, name, 48) for name in _FORCES.DESCRIPTOR.fields_by_name]
+_FORCES_KEY = _key(_STATE, "forces", sum(len(key) + 48 for key in _TERMS))
+_STATE_SIZES = (6, 6, 6, 4, *(6,) * len(_TERMS), 3)
+
+
+def state_record(state: VehicleState) -> bytes:
+    """/vehicle/state, serialised: `state_message`'s bytes."""
+    vectors = (state.eta, state.nu, state.nu_dot, state.quaternion, *state.forces)
+    vectors += (state.current_ned_m_s,)
+    if tuple(map(len, vectors)) != _STATE_SIZES:
+        return state_message(state).SerializeToString()  # not the model's sizes
+    data = np.concatenate(vectors, dtype="<f8").tobytes()
+    time_s, depth_m = _DOUBLE.pack(state.time_s), _DOUBLE.pack(state.depth_m)
+    thrust, damping, restoring, coriolis, current_inertia = _TERMS
+    return b"".join(
+        (
+            b"" if time_s == _ZERO_DOUBLE else _STATE_TIME + time_s,
+            _ETA, data[0:48], _NU, data[48:96], _NU_DOT, data[96:144],
+            _QUATERNION, data[144:176],
+            b"" if depth_m == _ZERO_DOUBLE else _STATE_DEPTH + depth_m,
+            _FORCES_KEY, thrust, data[176:224], damping, data[224:272],
+            restoring, data[272:320], coriolis, data[320:368],
+            current_inertia, data[368:416],
+            _CURRENT, data[416:440],
+        )
+    )  # fmt: skip
 
 
 def frame_messages(state: VehicleState) -> tuple[FrameTransform, PoseInFrame]:

@@ -310,7 +310,7 @@ class Recorder:
         self._write(
             state.time_s,
             [
-                self._record(schemas.TOPIC_STATE, encoding.state_message(state)),
+                (self._channels[schemas.TOPIC_STATE], encoding.state_record(state)),
                 self._record(schemas.TOPIC_TF, tf),
                 self._record(schemas.TOPIC_POSE, pose),
                 self._record(
