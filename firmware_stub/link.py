@@ -216,7 +216,7 @@ class VehicleLink:
             tick = decode_tick_datagram(master.mav, datagram, self.target_system)
             if tick is not None:
                 answer_tick(tick)
-                return [(msg, self._accept(msg)) for msg in tick.messages()]
+                return self._decoded(tick.messages(), None)  # answered: nothing to respond
         return self._decoded(self._parse_datagram(datagram), respond)
 
     def _decoded(

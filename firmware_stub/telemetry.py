@@ -72,11 +72,6 @@ class Sources:
         return f"depth from {self.depth or 'nothing'}, position from {self.position or 'nothing'}"
 
 
-def euler_from_quaternion(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """[phi, theta, psi] (rad) of a unit quaternion, scalar first (`quaternion_euler`)."""
-    return np.array(quaternion_euler(w, x, y, z))
-
-
 def body_velocity(euler: Sequence[float], velocity_ned: Sequence[float]) -> Vec3:
     """[u v w] = R^T v_ned: the NED velocity in the body frame of attitude euler."""
     return mat_t_vec(rotation_rows(*euler), velocity_ned)
@@ -163,7 +158,7 @@ class StateEstimate:
 
     def _take_attitude(self, msg: Any) -> None:
         if msg.get_type() == "HIL_STATE_QUATERNION":
-            self.euler = euler_from_quaternion(*msg.attitude_quaternion)
+            self.euler = np.array(quaternion_euler(*msg.attitude_quaternion))
             self.time_s = msg.time_usec * 1e-6
         else:
             self.euler = np.array([msg.roll, msg.pitch, msg.yaw])

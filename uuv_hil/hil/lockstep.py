@@ -267,32 +267,35 @@ class LockstepSession:
         )
 
     def _handle_all(self, data: bytes, tick: int | None) -> list[LockstepAnswer]:
-        """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them."""
+        """Handle every frame in data; returns the HIL_ACTUATOR_CONTROLS among them. An
+        unsigned tick's answer is read from its payload (`decode_answer`); anything else is
+        parsed (`_handle_frames`)."""
         self._log("to_vehicle", data)
-        # An unsigned tick's answer is read from its payload (`decode_answer`), anything
-        # else parsed: each datagram on its own parser, so that a corrupted length byte
-        # drops its own datagram and never swallows the next.
         answer = decode_answer(data) if self._signing is None else None
-        if answer is not None:
-            answers = [answer]
-        else:
-            answers = []
-            msgs = decode_frames(data) if self._signing is None else None
-            if msgs is None:
-                msgs = frame_parser(self._signing).parse_buffer(data) or []
-            for msg in msgs:
-                kind = msg.get_type()
-                if kind == "HIL_ACTUATOR_CONTROLS":
-                    answers.append(answer_of(msg))
-                elif kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
-                    self.refused_frames += 1
-                    self._last_refusal = describe_refused(bytes(msg.data))
-                elif kind == "HEARTBEAT" and self._controller is None:
-                    self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
-                    self._send(self._heartbeat())
-                elif kind in ("COMMAND_LONG", "COMMAND_INT"):
-                    self._command(msg, tick)
+        answers = [answer] if answer is not None else self._handle_frames(data, tick)
         self._refusals.update(self.time_s, self.refused_frames, self._last_refusal)
+        return answers
+
+    def _handle_frames(self, data: bytes, tick: int | None) -> list[LockstepAnswer]:
+        """Parse data and handle each frame: commands, the first HEARTBEAT, refusals; the
+        answers among them. Each datagram on its own parser, so that a corrupted length
+        byte drops its own datagram and never swallows the next."""
+        answers = []
+        msgs = decode_frames(data) if self._signing is None else None
+        if msgs is None:
+            msgs = frame_parser(self._signing).parse_buffer(data) or []
+        for msg in msgs:
+            kind = msg.get_type()
+            if kind == "HIL_ACTUATOR_CONTROLS":
+                answers.append(answer_of(msg))
+            elif kind == "BAD_DATA" and msg.reason == SIGNATURE_REFUSED:
+                self.refused_frames += 1
+                self._last_refusal = describe_refused(bytes(msg.data))
+            elif kind == "HEARTBEAT" and self._controller is None:
+                self._controller = (msg.get_srcSystem(), msg.get_srcComponent())
+                self._send(self._heartbeat())
+            elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+                self._command(msg, tick)
         return answers
 
     def _command(self, msg: Message, tick: int | None) -> None:
