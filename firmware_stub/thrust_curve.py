@@ -10,6 +10,8 @@ around neutral the thruster gives nothing. Curves:
 
 from __future__ import annotations
 
+from bisect import bisect_right
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,9 +32,12 @@ class ThrustCurve:
     poly_coeffs: tuple[float, ...] = ()
     # Knots (thrust, pwm) of the inverse map, both sides of neutral in one increasing table.
     _inverse: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
+    # The same knots as Python floats, for `pwm_values`.
+    _inverse_lists: tuple[list[float], list[float]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_inverse", self._inverse_knots())
+        object.__setattr__(self, "_inverse_lists", tuple(k.tolist() for k in self._inverse))
 
     def _inverse_knots(self) -> tuple[np.ndarray, np.ndarray]:
         """Tabulate `thrust` once and invert it, so `pwm` is a single interpolation.
@@ -90,3 +95,29 @@ class ThrustCurve:
         pwm = np.interp(thrust_n, *self._inverse)
         # Exactly zero (and NaN, which compares false) is neutral.
         return np.where(np.abs(thrust_n) > 0.0, pwm, self.pwm_neutral)
+
+    def pwm_values(self, thrust_n: Iterable[float]) -> list[float]:
+        """`pwm` of a few forces as Python floats, bit for bit (numpy's interp done by hand:
+        the knot at or below the force, then slope * (force - knot) + its PWM).
+
+        A few times cheaper than `pwm` for a vehicle's handful of thrusters, where numpy's
+        per-call cost is all there is: the run log inverts the curve on every state it logs.
+        """
+        forces, pwms = self._inverse_lists
+        neutral, last = float(self.pwm_neutral), len(forces) - 1
+        out = []
+        for f in thrust_n:
+            if not (f > 0.0 or f < 0.0):  # zero and NaN: neutral
+                out.append(neutral)
+            elif f < forces[0]:
+                out.append(pwms[0])
+            elif f >= forces[last]:
+                out.append(pwms[last])
+            else:
+                j = bisect_right(forces, f) - 1  # forces[j] <= f < forces[j + 1]
+                if forces[j] == f:
+                    out.append(pwms[j])
+                else:
+                    slope = (pwms[j + 1] - pwms[j]) / (forces[j + 1] - forces[j])
+                    out.append(slope * (f - forces[j]) + pwms[j])
+        return out

@@ -35,12 +35,11 @@ def two_sided_pwm(curve: ThrustCurve, thrust_n: np.ndarray) -> np.ndarray:
     return np.where(thrust_n > 0.0, fwd, np.where(thrust_n < 0.0, rev, curve.pwm_neutral))
 
 
-@pytest.mark.parametrize("name", CURVES)
-def test_pwm_matches_the_two_sided_inverse(name: str) -> None:
-    curve = CURVES[name]
+def _thrusts(curve: ThrustCurve) -> np.ndarray:
+    """Forces over and past the curve's range, on and beside its knots, and the odd ones."""
     knots = curve.thrust(np.linspace(curve.pwm_min, curve.pwm_max, 1601))
     limit = 1.5 * max(curve.max_forward_n, curve.max_reverse_n)
-    thrust = np.concatenate(
+    return np.concatenate(
         [
             np.linspace(-limit, limit, 20_001),
             knots,  # exactly on the table's knots, including the deadband edges
@@ -49,7 +48,31 @@ def test_pwm_matches_the_two_sided_inverse(name: str) -> None:
             [0.0, -0.0, 1e-300, -1e-300, 1e-9, -1e-9, np.inf, -np.inf, np.nan],
         ]
     )
+
+
+@pytest.mark.parametrize("name", CURVES)
+def test_pwm_matches_the_two_sided_inverse(name: str) -> None:
+    curve = CURVES[name]
+    thrust = _thrusts(curve)
     np.testing.assert_allclose(curve.pwm(thrust), two_sided_pwm(curve, thrust), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", [*CURVES, *sorted(path.stem for path in VEHICLES.glob("*.toml"))])
+def test_pwm_values_are_pwms_bits(name: str) -> None:
+    """The plain-Python inverse the log uses gives numpy's doubles bit for bit."""
+    curve = CURVES.get(name) or load_vehicle(VEHICLES / f"{name}.toml").thrust_curve
+    limit = 1.5 * max(curve.max_forward_n, curve.max_reverse_n)
+    rng = np.random.default_rng(7)
+    thrust = np.concatenate(
+        [
+            _thrusts(curve),
+            rng.uniform(-limit, limit, 20_000),
+            rng.normal(0.0, 1e-3, 2_000),
+            [5e-324, -5e-324, 2.2e-308, -2.2e-308, -np.nan],
+        ]
+    )
+    values = np.array(curve.pwm_values(thrust.tolist()))
+    assert values.tobytes() == curve.pwm(thrust).tobytes()
 
 
 def test_pwm_of_a_scalar_and_of_nan() -> None:

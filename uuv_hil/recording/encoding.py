@@ -1,14 +1,20 @@
-"""The protobuf messages of a run log, built from the run's values (no file, no lock).
+"""The protobuf records of a run log, built from the run's values (no file, no lock).
 
-Repeated fields are extended and nested scalars set in place: several times cheaper than
-constructor dicts or CopyFrom, and a lockstep tick logs four of these.
+A lockstep simulator logs a state (four topics), the controller and two MAVLink datagrams
+on its every tick, so those records are serialised here by hand: their fields' keys come
+from the schemas' descriptors, their values' bytes go between them, and proto3's rules are
+kept (a scalar whose bits are all zero and an empty vector are left out; a nested message
+once set is written even when empty). That costs a third to a half of filling the upb
+message and calling SerializeToString, and gives the same bytes (tests/test_log_records.py
+holds every record to upb's). The rarer records are upb messages.
 """
 
 from __future__ import annotations
 
 import json
 import struct
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -20,11 +26,14 @@ from google.protobuf.message import Message
 from firmware_stub.vehicle import Vehicle
 from uuv_hil.model.plant import VehicleState
 from uuv_hil.recording import schemas
+from uuv_hil.recording.mavlink_frames import MESSAGE_NAMES, FrameHeader
 
 LOG_LEVELS = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING}
 LOG_LEVELS |= {"warn": Log.WARNING, "error": Log.ERROR, "fatal": Log.FATAL}
 # Rotation world_enu -> world (NED): 180 degrees about (1, 1, 0)/sqrt(2), as x y z w.
 _ENU_FROM_NED_XYZW = (0.5**0.5, 0.5**0.5, 0.0, 0.0)
+_DOUBLE = struct.Struct("<d")
+_ZERO_DOUBLE = bytes(8)  # proto3 leaves a double out when its bits are all zero (not -0.0)
 
 
 def static_world_tf() -> FrameTransform:
@@ -53,8 +62,16 @@ def state_message(state: VehicleState) -> Message:
     return message
 
 
+_I64, _LEN, _VARINT = 1, 2, 0  # wire types: a double, length-delimited, a varint
+_BYTE = tuple(bytes((n,)) for n in range(0x80))  # the one-byte varints
+
+
 def _varint(n: int) -> bytes:
-    """Base-128 varint of a non-negative int (protobuf wire format)."""
+    """Base-128 varint of an int below 2**64 (a negative int64 is taken modulo 2**64, as
+    protobuf writes it)."""
+    if 0 <= n < 0x80:
+        return _BYTE[n]
+    n &= 0xFFFF_FFFF_FFFF_FFFF
     out = bytearray()
     while n > 0x7F:
         out.append(n & 0x7F | 0x80)
@@ -63,13 +80,43 @@ def _varint(n: int) -> bytes:
     return bytes(out)
 
 
+def _tag(message_type: Any, name: str, wire_type: int) -> bytes:
+    """A field's tag: its number (from the schema) and wire type."""
+    return _varint(message_type.DESCRIPTOR.fields_by_name[name].number << 3 | wire_type)
+
+
 def _key(message_type: Any, name: str, nbytes: int | None = None) -> bytes:
     """A field's key: a double's (nbytes None), or a length-delimited field's (packed
     doubles, a message) and then its length."""
-    number = message_type.DESCRIPTOR.fields_by_name[name].number
     if nbytes is None:
-        return _varint(number << 3 | 1)
-    return _varint(number << 3 | 2) + _varint(nbytes)
+        return _tag(message_type, name, _I64)
+    return _tag(message_type, name, _LEN) + _varint(nbytes)
+
+
+def _double(key: bytes, value: float) -> bytes:
+    """A double field; proto3 leaves it out when its bits are all zero (not -0.0's)."""
+    data = _DOUBLE.pack(value)
+    return b"" if data == _ZERO_DOUBLE else key + data
+
+
+def _delimited(key: bytes, data: bytes) -> bytes:
+    """A length-delimited field, always written (a nested message that is set)."""
+    return key + _varint(len(data)) + data
+
+
+def _packed(key: bytes, data: bytes) -> bytes:
+    """Packed doubles, a string or bytes: left out when empty (proto3)."""
+    return key + _varint(len(data)) + data if data else b""
+
+
+def _f8(values: Iterable[float] | np.ndarray) -> bytes:
+    """The doubles' little-endian bytes: a repeated double field's packed payload."""
+    return np.asarray(values, dtype="<f8").tobytes()
+
+
+def _uint(key: bytes, value: int) -> bytes:
+    """An integer field; left out when 0 (proto3)."""
+    return key + _varint(value) if value else b""
 
 
 # /vehicle/state is logged on a lockstep run's every tick. With the model's sizes (eta, nu,
@@ -77,8 +124,6 @@ def _key(message_type: Any, name: str, nbytes: int | None = None) -> bytes:
 # values' bytes between fixed keys: half of what `state_message` and upb's SerializeToString
 # cost (tests/test_log_records.py holds them to upb's: zeros, -0.0, NaN).
 _STATE, _FORCES = schemas.VehicleStateMsg, type(schemas.VehicleStateMsg().forces)
-_DOUBLE = struct.Struct("<d")
-_ZERO_DOUBLE = bytes(8)  # proto3 leaves a double out when its bits are all zero (not -0.0)
 _STATE_TIME, _STATE_DEPTH = _key(_STATE, "time_s"), _key(_STATE, "depth_m")
 _ETA, _NU, _NU_DOT = (_key(_STATE, name, 48) for name in ("eta", "nu", "nu_dot"))
 _QUATERNION, _CURRENT = _key(_STATE, "quaternion", 32), _key(_STATE, "current_ned_m_s", 24)
@@ -110,21 +155,51 @@ def state_record(state: VehicleState) -> bytes:
     )  # fmt: skip
 
 
-def frame_messages(state: VehicleState) -> tuple[FrameTransform, PoseInFrame]:
-    """/tf (world -> base_link) and /vehicle/pose: the same stamp, position and attitude.
+# /tf (world -> base_link) and /vehicle/pose share a stamp, a position and an attitude.
+_TIMESTAMP, _VECTOR3, _QUATERNION_MSG = (
+    type(getattr(FrameTransform(), name)) for name in ("timestamp", "translation", "rotation")
+)
+_SECONDS, _NANOS = (_tag(_TIMESTAMP, name, _VARINT) for name in ("seconds", "nanos"))
+# The fields of a Vector3 (x y z) and a Quaternion (x y z w): one-byte tags, numbers 1 .. 4.
+_XYZ = b"".join(_tag(_VECTOR3, name, _I64) for name in "xyz")
+_XYZW = b"".join(_tag(_QUATERNION_MSG, name, _I64) for name in "xyzw")
+_TF_STAMP, _POSE_STAMP = (_tag(kind, "timestamp", _LEN) for kind in (FrameTransform, PoseInFrame))
+_TF_FRAMES = _packed(_tag(FrameTransform, "parent_frame_id", _LEN), schemas.FRAME_WORLD.encode())
+_TF_FRAMES += _packed(_tag(FrameTransform, "child_frame_id", _LEN), schemas.FRAME_BODY.encode())
+_TRANSLATION, _ROTATION = (_tag(FrameTransform, name, _LEN) for name in ("translation", "rotation"))
+_POSE_FRAME = _packed(_tag(PoseInFrame, "frame_id", _LEN), schemas.FRAME_WORLD.encode())
+_POSE = _tag(PoseInFrame, "pose", _LEN)
+_POSITION, _ORIENTATION = (
+    _tag(type(PoseInFrame().pose), name, _LEN) for name in ("position", "orientation")
+)
+_TAGGED = {n: struct.Struct("<" + "Bd" * n) for n in (3, 4)}  # tag, double, tag, double ...
 
-    The scalar fields of the nested messages are set directly: several times cheaper than
-    constructor dicts or CopyFrom.
-    """
-    tf = FrameTransform(parent_frame_id=schemas.FRAME_WORLD, child_frame_id=schemas.FRAME_BODY)
-    pose = PoseInFrame(frame_id=schemas.FRAME_WORLD)
-    stamp, pose_stamp = tf.timestamp, pose.timestamp
-    p, pose_p = tf.translation, pose.pose.position
-    q, pose_q = tf.rotation, pose.pose.orientation
-    stamp.seconds, stamp.nanos = pose_stamp.seconds, pose_stamp.nanos = log_stamp(state.time_s)
-    p.x, p.y, p.z = pose_p.x, pose_p.y, pose_p.z = state.eta[:3].tolist()
-    q.w, q.x, q.y, q.z = pose_q.w, pose_q.x, pose_q.y, pose_q.z = state.quaternion.tolist()
-    return tf, pose
+
+def _doubles_message(tags: bytes, values: tuple[float, ...]) -> bytes:
+    """A message of double fields (a Vector3, a Quaternion) in one pack, zeros left out."""
+    if 0.0 in values:  # (0.0 == -0.0: the long way keeps -0.0)
+        return b"".join(_double(tags[i : i + 1], v) for i, v in enumerate(values))
+    return _TAGGED[len(values)].pack(*chain.from_iterable(zip(tags, values, strict=True)))
+
+
+def frame_records(state: VehicleState) -> tuple[bytes, bytes]:
+    """/tf (world -> base_link) and /vehicle/pose, serialised: the same stamp, position and
+    attitude (a foxglove FrameTransform and PoseInFrame with every nested message set)."""
+    x, y, z = state.eta[:3].tolist()
+    w, qx, qy, qz = state.quaternion.tolist()
+    position, attitude = _doubles_message(_XYZ, (x, y, z)), _doubles_message(_XYZW, (qx, qy, qz, w))
+    seconds, nanos = log_stamp(state.time_s)
+    stamp = _uint(_SECONDS, seconds) + _uint(_NANOS, nanos)
+    tf = b"".join(
+        (
+            _delimited(_TF_STAMP, stamp),
+            _TF_FRAMES,
+            _delimited(_TRANSLATION, position),
+            _delimited(_ROTATION, attitude),
+        )
+    )
+    pose = _delimited(_POSITION, position) + _delimited(_ORIENTATION, attitude)
+    return tf, b"".join((_delimited(_POSE_STAMP, stamp), _POSE_FRAME, _delimited(_POSE, pose)))
 
 
 def log_stamp(time_s: float) -> tuple[int, int]:
@@ -139,40 +214,106 @@ def summary_record(summary: dict) -> dict[str, str]:
     }
 
 
-def thruster_outputs(
+_THRUSTERS, _CONTROLLER = schemas.ThrusterOutputsMsg, schemas.ControllerStateMsg
+_THRUSTERS_TIME, _CONTROLLER_TIME = _key(_THRUSTERS, "time_s"), _key(_CONTROLLER, "time_s")
+_COMMANDED, _ACTUAL, _PWM_COMMANDED, _PWM_ACTUAL = (
+    _tag(_THRUSTERS, name, _LEN)
+    for name in ("commanded_n", "actual_n", "pwm_commanded_us", "pwm_actual_us")
+)
+_REFERENCE, _ERROR, _WRENCH = (
+    _tag(_CONTROLLER, name, _LEN) for name in ("reference_eta", "error_eta", "wrench")
+)
+
+
+def thruster_record(
     state: VehicleState, vehicle: Vehicle | None, pwm_us: np.ndarray | None
-) -> Message:
-    """/vehicle/thrusters. The commanded PWM is the caller's when given (it has usually
-    computed it already), so the thrust curve is inverted only for the actual forces."""
-    message = schemas.ThrusterOutputsMsg(time_s=state.time_s)
+) -> bytes:
+    """/vehicle/thrusters, serialised: commanded and actual forces, and their PWM when the
+    vehicle's thrust curve is known. The commanded PWM is the caller's when given (it has
+    usually computed it already), so the curve is inverted only for the actual forces."""
     commanded, actual = state.thrust_commanded_n.tolist(), state.thrust_actual_n.tolist()
-    message.commanded_n.extend(commanded)
-    message.actual_n.extend(actual)
-    pwm_commanded = None if pwm_us is None else np.asarray(pwm_us, dtype=float).tolist()
+    pwm_commanded = b"" if pwm_us is None else _f8(pwm_us)
+    pwm_actual = b""
     if vehicle is not None:
         curve = vehicle.thrust_curve
-        pwm_actual = curve.pwm(state.thrust_actual_n).tolist()
-        message.pwm_actual_us.extend(pwm_actual)
-        if pwm_commanded is None:  # the same as the actual's when no lag holds them apart
+        pwm_actual = _f8(curve.pwm_values(actual))
+        if pwm_us is None:  # the same as the actual's when no lag holds them apart
             same = commanded == actual
-            pwm_commanded = pwm_actual if same else curve.pwm(state.thrust_commanded_n).tolist()
-    if pwm_commanded is not None:
-        message.pwm_commanded_us.extend(pwm_commanded)
-    return message
+            pwm_commanded = pwm_actual if same else _f8(curve.pwm_values(commanded))
+    return b"".join(
+        (
+            _double(_THRUSTERS_TIME, state.time_s),
+            _packed(_COMMANDED, _f8(commanded)),
+            _packed(_ACTUAL, _f8(actual)),
+            _packed(_PWM_COMMANDED, pwm_commanded),
+            _packed(_PWM_ACTUAL, pwm_actual),
+        )
+    )
 
 
-def controller_message(
+def controller_record(
     time_s: float,
     reference_eta: Sequence[float] | np.ndarray,
     error_eta: Sequence[float] | np.ndarray,
     wrench: Sequence[float] | np.ndarray,
-) -> Message:
-    """/controller/state: reference eta, error eta and demanded body wrench."""
-    message = schemas.ControllerStateMsg(time_s=time_s)
-    message.reference_eta.extend(np.asarray(reference_eta, dtype=float).tolist())
-    message.error_eta.extend(np.asarray(error_eta, dtype=float).tolist())
-    message.wrench.extend(np.asarray(wrench, dtype=float).tolist())
-    return message
+) -> bytes:
+    """/controller/state, serialised: reference eta, error eta and demanded body wrench."""
+    return b"".join(
+        (
+            _double(_CONTROLLER_TIME, time_s),
+            _packed(_REFERENCE, _f8(reference_eta)),
+            _packed(_ERROR, _f8(error_eta)),
+            _packed(_WRENCH, _f8(wrench)),
+        )
+    )
+
+
+# /mavlink/*: one record per frame. A frame's header fields are bytes (seq, sysid, compid;
+# the version 0 .. 2), so their fields are looked up; so are a known message's id and name.
+_FRAME = schemas.MavlinkFrameMsg
+_FRAME_TIME = _key(_FRAME, "time_s")
+_RAW, _NAME, _DIRECTION = (_tag(_FRAME, name, _LEN) for name in ("raw", "name", "direction"))
+_MSGID, _ENDPOINT = _tag(_FRAME, "msgid", _VARINT), _tag(_FRAME, "endpoint", _VARINT)
+_SEQ, _SYSID, _COMPID, _VERSION = (
+    tuple(_uint(_tag(_FRAME, name, _VARINT), value) for value in range(256))
+    for name in ("seq", "sysid", "compid", "mavlink_version")
+)
+_KNOWN_IDS = {
+    msgid: _uint(_MSGID, msgid) + _packed(_NAME, name.encode())
+    for msgid, name in MESSAGE_NAMES.items()
+}
+
+
+def mavlink_records(
+    time_s: float, direction: str, endpoint: int, frames: Iterable[FrameHeader]
+) -> list[bytes]:
+    """/mavlink/* records (MavlinkFrame), serialised, of frames sent one way at time_s on
+    one endpoint (the link's index): each frame's bytes and header fields."""
+    stamp = _double(_FRAME_TIME, time_s)
+    direction_field = _packed(_DIRECTION, direction.encode())
+    endpoint_field = _uint(_ENDPOINT, endpoint)
+    records = []
+    for frame in frames:
+        version = frame.version
+        ids = _KNOWN_IDS.get(frame.msgid) if version else None
+        if ids is None:  # not a whole frame, or an id the dialect does not know
+            ids = _uint(_MSGID, frame.msgid) + _packed(_NAME, frame.name.encode())
+        records.append(
+            b"".join(
+                (
+                    stamp,
+                    _packed(_RAW, frame.raw),
+                    ids,
+                    _SYSID[frame.sysid],
+                    _COMPID[frame.compid],
+                    _SEQ[frame.seq],
+                    direction_field,
+                    _VERSION[version],
+                    endpoint_field,
+                )
+            )
+        )
+    return records
 
 
 def log_message(time_s: float, level: str, text: str, source: str) -> Log:

@@ -42,10 +42,10 @@ class FrameHeader(NamedTuple):
     def name(self) -> str:
         if self.version == 0:
             return "BAD_DATA"
-        return _NAMES.get(self.msgid) or f"UNKNOWN_{self.msgid}"
+        return MESSAGE_NAMES.get(self.msgid) or f"UNKNOWN_{self.msgid}"
 
 
-_NAMES = {msgid: message_type.msgname for msgid, message_type in mavlink.mavlink_map.items()}
+MESSAGE_NAMES = {msgid: message_type.msgname for msgid, message_type in mavlink.mavlink_map.items()}
 
 
 def split_frames(data: bytes) -> list[FrameHeader]:

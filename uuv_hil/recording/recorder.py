@@ -130,7 +130,6 @@ class Recorder:
         self._chunk_start_ns: int | None = None
         self.message_count = 0
         self._frame_events = FrameEvents()
-        self._frame_message = schemas.MavlinkFrameMsg()
         self._file = open_log_file(self.path)
         try:
             self._writer = open_writer(self._file)
@@ -306,16 +305,17 @@ class Recorder:
         pwm_us: the PWM the vehicle was commanded with (MAVLink servo outputs), if any;
         otherwise the commanded PWM is the thrust curve's inverse of the commanded force.
         """
-        tf, pose = encoding.frame_messages(state)
+        channels = self._channels
+        tf, pose = encoding.frame_records(state)
         self._write(
             state.time_s,
             [
-                (self._channels[schemas.TOPIC_STATE], encoding.state_record(state)),
-                self._record(schemas.TOPIC_TF, tf),
-                self._record(schemas.TOPIC_POSE, pose),
-                self._record(
-                    schemas.TOPIC_THRUSTERS,
-                    encoding.thruster_outputs(state, self._vehicle, pwm_us),
+                (channels[schemas.TOPIC_STATE], encoding.state_record(state)),
+                (channels[schemas.TOPIC_TF], tf),
+                (channels[schemas.TOPIC_POSE], pose),
+                (
+                    channels[schemas.TOPIC_THRUSTERS],
+                    encoding.thruster_record(state, self._vehicle, pwm_us),
                 ),
             ],
         )
@@ -328,8 +328,8 @@ class Recorder:
         wrench: Sequence[float] | np.ndarray,
     ) -> None:
         """Log the in-process controller: reference eta, error eta and demanded body wrench."""
-        message = encoding.controller_message(time_s, reference_eta, error_eta, wrench)
-        self._write(time_s, [self._record(schemas.TOPIC_CONTROLLER, message)])
+        data = encoding.controller_record(time_s, reference_eta, error_eta, wrench)
+        self._write(time_s, [(self._channels[schemas.TOPIC_CONTROLLER], data)])
 
     def mavlink(self, time_s: float, direction: str, raw: bytes, endpoint: int = 0) -> None:
         """Log the MAVLink bytes sent one way (one frame or a datagram of several) on one
@@ -347,14 +347,11 @@ class Recorder:
             return
         records = []
         channel, event_ids = self._channels[topic], FrameEvents.MSGIDS
-        with self._lock:  # one message object, filled in place for every frame
-            message = self._frame_message
-            message.time_s, message.direction, message.endpoint = time_s, direction, endpoint
-            for frame in split_frames(raw):
-                message.raw, message.msgid, message.name = frame.raw, frame.msgid, frame.name
-                message.sysid, message.compid, message.seq = frame.sysid, frame.compid, frame.seq
-                message.mavlink_version = frame.version
-                records.append((channel, message.SerializeToString()))
+        frames = split_frames(raw)
+        frame_records = encoding.mavlink_records(time_s, direction, endpoint, frames)
+        with self._lock:  # the events follow their frames, in the order they were logged
+            for frame, data in zip(frames, frame_records, strict=True):
+                records.append((channel, data))
                 if frame.msgid in event_ids:
                     for level, text, source in self._frame_events.events(frame, direction, time_s):
                         records.append(self._log_record(time_s, level, text, source))
