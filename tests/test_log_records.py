@@ -236,13 +236,14 @@ def _pymavlink_frames() -> list[bytes]:
 
 
 def test_mavlink_records_are_upbs_bytes() -> None:
-    """Datagrams of real and hand-made frames (msgids past 127 and the dialect's, every
-    varint edge of the header fields), bytes that are no frame, both directions, endpoints
-    0 and more."""
+    """Datagrams of real and hand-made frames (msgids past 127, known to the dialect or not,
+    every varint edge of the header fields), bytes that are no frame, both directions,
+    endpoints 0 and more."""
     rng = np.random.default_rng(36)
     real = _pymavlink_frames()
     assert {frame.version for frame in split_frames(b"".join(real))} == {1, 2}
-    msgids = (*VARINT_EDGES, 2**24 - 1, mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS)
+    known = (mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS, max(mavlink.mavlink_map))
+    msgids = (*VARINT_EDGES, 2**24 - 1, *known)  # 16384 .. 2**24 - 1: three bytes
     endpoints = (*VARINT_EDGES, 2**32 - 1)
     message = schemas.MavlinkFrameMsg()
     for i in range(3000):
