@@ -14,7 +14,8 @@ from __future__ import annotations
 import json
 import struct
 from collections.abc import Iterable, Sequence
-from itertools import chain
+from functools import lru_cache
+from math import copysign
 from typing import Any
 
 import numpy as np
@@ -114,6 +115,11 @@ def _f8(values: Iterable[float] | np.ndarray) -> bytes:
     return np.asarray(values, dtype="<f8").tobytes()
 
 
+def _f8_list(values: list[float]) -> bytes:
+    """`_f8` of a list of floats, without numpy's cost of making an array of it."""
+    return struct.pack(f"<{len(values)}d", *values)
+
+
 def _uint(key: bytes, value: int) -> bytes:
     """An integer field; left out when 0 (proto3)."""
     return key + _varint(value) if value else b""
@@ -172,34 +178,44 @@ _POSE = _tag(PoseInFrame, "pose", _LEN)
 _POSITION, _ORIENTATION = (
     _tag(type(PoseInFrame().pose), name, _LEN) for name in ("position", "orientation")
 )
-_TAGGED = {n: struct.Struct("<" + "Bd" * n) for n in (3, 4)}  # tag, double, tag, double ...
 
 
-def _doubles_message(tags: bytes, values: tuple[float, ...]) -> bytes:
-    """A message of double fields (a Vector3, a Quaternion) in one pack, zeros left out."""
-    if 0.0 in values:  # (0.0 == -0.0: the long way keeps -0.0)
-        return b"".join(_double(tags[i : i + 1], v) for i, v in enumerate(values))
-    return _TAGGED[len(values)].pack(*chain.from_iterable(zip(tags, values, strict=True)))
+def _doubles_message(tags: bytes, values: list[float]) -> bytes:
+    """A message of double fields with one-byte tags (a Vector3, a Quaternion), zeros left
+    out; without a zero, tag and double after tag and double in one pack."""
+    if 0.0 in values:  # (0.0 == -0.0, which takes the long way and is kept)
+        kept = (i for i, v in enumerate(values) if v or copysign(1.0, v) < 0.0)
+        return b"".join([tags[i : i + 1] + _DOUBLE.pack(values[i]) for i in kept])
+    fields: list[float] = [*tags, *values]  # then interleaved: tag, value, tag, value ...
+    fields[::2], fields[1::2] = tags, values
+    return struct.pack("<" + "Bd" * len(values), *fields)
+
+
+@lru_cache(maxsize=1024)  # a lockstep run's stamps take a few dozen nanos, over and over
+def _timestamp(seconds: int, nanos: int) -> bytes:
+    """A google.protobuf.Timestamp's fields."""
+    return _uint(_SECONDS, seconds) + _uint(_NANOS, nanos)
+
+
+def _nested(key: bytes, data: bytes) -> bytes:
+    """A nested message under 128 bytes (its length is one byte), written even when empty."""
+    return key + _BYTE[len(data)] + data
 
 
 def frame_records(state: VehicleState) -> tuple[bytes, bytes]:
     """/tf (world -> base_link) and /vehicle/pose, serialised: the same stamp, position and
-    attitude (a foxglove FrameTransform and PoseInFrame with every nested message set)."""
+    attitude (a foxglove FrameTransform and PoseInFrame with every nested message set; a
+    stamp is 17 bytes at most, a pose 67)."""
     x, y, z = state.eta[:3].tolist()
     w, qx, qy, qz = state.quaternion.tolist()
-    position, attitude = _doubles_message(_XYZ, (x, y, z)), _doubles_message(_XYZW, (qx, qy, qz, w))
-    seconds, nanos = log_stamp(state.time_s)
-    stamp = _uint(_SECONDS, seconds) + _uint(_NANOS, nanos)
-    tf = b"".join(
-        (
-            _delimited(_TF_STAMP, stamp),
-            _TF_FRAMES,
-            _delimited(_TRANSLATION, position),
-            _delimited(_ROTATION, attitude),
-        )
+    position = _doubles_message(_XYZ, [x, y, z])
+    attitude = _doubles_message(_XYZW, [qx, qy, qz, w])
+    stamp = _timestamp(*log_stamp(state.time_s))
+    tf = (_nested(_TF_STAMP, stamp), _TF_FRAMES, _nested(_TRANSLATION, position))
+    pose = _nested(_POSITION, position) + _nested(_ORIENTATION, attitude)
+    return b"".join((*tf, _nested(_ROTATION, attitude))), b"".join(
+        (_nested(_POSE_STAMP, stamp), _POSE_FRAME, _nested(_POSE, pose))
     )
-    pose = _delimited(_POSITION, position) + _delimited(_ORIENTATION, attitude)
-    return tf, b"".join((_delimited(_POSE_STAMP, stamp), _POSE_FRAME, _delimited(_POSE, pose)))
 
 
 def log_stamp(time_s: float) -> tuple[int, int]:
@@ -231,20 +247,20 @@ def thruster_record(
     """/vehicle/thrusters, serialised: commanded and actual forces, and their PWM when the
     vehicle's thrust curve is known. The commanded PWM is the caller's when given (it has
     usually computed it already), so the curve is inverted only for the actual forces."""
-    commanded, actual = state.thrust_commanded_n.tolist(), state.thrust_actual_n.tolist()
     pwm_commanded = b"" if pwm_us is None else _f8(pwm_us)
     pwm_actual = b""
     if vehicle is not None:
         curve = vehicle.thrust_curve
-        pwm_actual = _f8(curve.pwm_values(actual))
+        commanded, actual = state.thrust_commanded_n.tolist(), state.thrust_actual_n.tolist()
+        pwm_actual = _f8_list(curve.pwm_values(actual))
         if pwm_us is None:  # the same as the actual's when no lag holds them apart
             same = commanded == actual
-            pwm_commanded = pwm_actual if same else _f8(curve.pwm_values(commanded))
+            pwm_commanded = pwm_actual if same else _f8_list(curve.pwm_values(commanded))
     return b"".join(
         (
             _double(_THRUSTERS_TIME, state.time_s),
-            _packed(_COMMANDED, _f8(commanded)),
-            _packed(_ACTUAL, _f8(actual)),
+            _packed(_COMMANDED, _f8(state.thrust_commanded_n)),
+            _packed(_ACTUAL, _f8(state.thrust_actual_n)),
             _packed(_PWM_COMMANDED, pwm_commanded),
             _packed(_PWM_ACTUAL, pwm_actual),
         )
