@@ -15,7 +15,6 @@ import json
 import struct
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
-from math import copysign
 from typing import Any
 
 import numpy as np
@@ -166,9 +165,15 @@ _TIMESTAMP, _VECTOR3, _QUATERNION_MSG = (
     type(getattr(FrameTransform(), name)) for name in ("timestamp", "translation", "rotation")
 )
 _SECONDS, _NANOS = (_tag(_TIMESTAMP, name, _VARINT) for name in ("seconds", "nanos"))
-# The fields of a Vector3 (x y z) and a Quaternion (x y z w): one-byte tags, numbers 1 .. 4.
-_XYZ = b"".join(_tag(_VECTOR3, name, _I64) for name in "xyz")
-_XYZW = b"".join(_tag(_QUATERNION_MSG, name, _I64) for name in "xyzw")
+# A Vector3's and a Quaternion's double fields (x y z, x y z w) have one-byte tags.
+_X, _Y, _Z = (_tag(_VECTOR3, name, _I64)[0] for name in "xyz")
+_QX, _QY, _QZ, _QW = (_tag(_QUATERNION_MSG, name, _I64)[0] for name in "xyzw")
+_VECTOR3_FIELDS, _QUATERNION_FIELDS = struct.Struct("<BdBdBd"), struct.Struct("<BdBdBdBd")
+# Each field with all its double's bits zero, which proto3 leaves out (see _without_zeros).
+_VECTOR3_ZEROS, _QUATERNION_ZEROS = (
+    tuple(_BYTE[tag] + _ZERO_DOUBLE for tag in tags)
+    for tags in ((_X, _Y, _Z), (_QX, _QY, _QZ, _QW))
+)
 _TF_STAMP, _POSE_STAMP = (_tag(kind, "timestamp", _LEN) for kind in (FrameTransform, PoseInFrame))
 _TF_FRAMES = _packed(_tag(FrameTransform, "parent_frame_id", _LEN), schemas.FRAME_WORLD.encode())
 _TF_FRAMES += _packed(_tag(FrameTransform, "child_frame_id", _LEN), schemas.FRAME_BODY.encode())
@@ -178,43 +183,49 @@ _POSE = _tag(PoseInFrame, "pose", _LEN)
 _POSITION, _ORIENTATION = (
     _tag(type(PoseInFrame().pose), name, _LEN) for name in ("position", "orientation")
 )
+_POSE_KEYS = len(_POSITION) + len(_ORIENTATION) + 2  # and their one-byte lengths
 
 
-def _doubles_message(tags: bytes, values: list[float]) -> bytes:
-    """A message of double fields with one-byte tags (a Vector3, a Quaternion), zeros left
-    out; without a zero, tag and double after tag and double in one pack."""
-    if 0.0 in values:  # (0.0 == -0.0, which takes the long way and is kept)
-        kept = (i for i, v in enumerate(values) if v or copysign(1.0, v) < 0.0)
-        return b"".join([tags[i : i + 1] + _DOUBLE.pack(values[i]) for i in kept])
-    fields: list[float] = [*tags, *values]  # then interleaved: tag, value, tag, value ...
-    fields[::2], fields[1::2] = tags, values
-    return struct.pack("<" + "Bd" * len(values), *fields)
+def _without_zeros(fields: bytes, zeros: tuple[bytes, ...]) -> bytes:
+    """Tag-and-double fields (9 bytes each, tags not 0) without those that are a tag and
+    +0.0's eight zero bytes (proto3 leaves them out; -0.0 stays). Such bytes can only be
+    found where a field starts: anywhere else their eight zeros would take in the next
+    field's tag, or run past the end."""
+    for zero in zeros:
+        fields = fields.replace(zero, b"")
+    return fields
 
 
-@lru_cache(maxsize=1024)  # a lockstep run's stamps take a few dozen nanos, over and over
-def _timestamp(seconds: int, nanos: int) -> bytes:
-    """A google.protobuf.Timestamp's fields."""
-    return _uint(_SECONDS, seconds) + _uint(_NANOS, nanos)
-
-
-def _nested(key: bytes, data: bytes) -> bytes:
-    """A nested message under 128 bytes (its length is one byte), written even when empty."""
-    return key + _BYTE[len(data)] + data
+@lru_cache(maxsize=1024)
+def _stamp_field(key: bytes, value: int) -> bytes:
+    """`_uint`, remembered: a run's stamps share their seconds, and on a fixed step their
+    nanos come round again every second."""
+    return _uint(key, value)
 
 
 def frame_records(state: VehicleState) -> tuple[bytes, bytes]:
     """/tf (world -> base_link) and /vehicle/pose, serialised: the same stamp, position and
-    attitude (a foxglove FrameTransform and PoseInFrame with every nested message set; a
-    stamp is 17 bytes at most, a pose 67)."""
+    attitude (a foxglove FrameTransform and PoseInFrame with every nested message set).
+
+    Every nested message is under 128 bytes (a stamp 17 at most, a pose 67): its length
+    is one byte.
+    """
     x, y, z = state.eta[:3].tolist()
     w, qx, qy, qz = state.quaternion.tolist()
-    position = _doubles_message(_XYZ, [x, y, z])
-    attitude = _doubles_message(_XYZW, [qx, qy, qz, w])
-    stamp = _timestamp(*log_stamp(state.time_s))
-    tf = (_nested(_TF_STAMP, stamp), _TF_FRAMES, _nested(_TRANSLATION, position))
-    pose = _nested(_POSITION, position) + _nested(_ORIENTATION, attitude)
-    return b"".join((*tf, _nested(_ROTATION, attitude))), b"".join(
-        (_nested(_POSE_STAMP, stamp), _POSE_FRAME, _nested(_POSE, pose))
+    position = _VECTOR3_FIELDS.pack(_X, x, _Y, y, _Z, z)
+    if 0.0 in (x, y, z):
+        position = _without_zeros(position, _VECTOR3_ZEROS)
+    attitude = _QUATERNION_FIELDS.pack(_QX, qx, _QY, qy, _QZ, qz, _QW, w)
+    if 0.0 in (qx, qy, qz, w):
+        attitude = _without_zeros(attitude, _QUATERNION_ZEROS)
+    seconds, nanos = log_stamp(state.time_s)
+    stamp = _stamp_field(_SECONDS, seconds) + _stamp_field(_NANOS, nanos)
+    stamp_n, position_n, attitude_n = _BYTE[len(stamp)], _BYTE[len(position)], _BYTE[len(attitude)]
+    pose = (_POSITION, position_n, position, _ORIENTATION, attitude_n, attitude)
+    pose_n = _BYTE[_POSE_KEYS + len(position) + len(attitude)]
+    tf = (_TF_STAMP, stamp_n, stamp, _TF_FRAMES, _TRANSLATION, position_n, position)
+    return b"".join((*tf, _ROTATION, attitude_n, attitude)), b"".join(
+        (_POSE_STAMP, stamp_n, stamp, _POSE_FRAME, _POSE, pose_n, *pose)
     )
 
 
