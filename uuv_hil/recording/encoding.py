@@ -296,7 +296,8 @@ def controller_record(
 
 
 # /mavlink/*: one record per frame. A frame's header fields are bytes (seq, sysid, compid;
-# the version 0 .. 2), so their fields are looked up; so are a known message's id and name.
+# the version 0 .. 2), so their fields are looked up; so are a known message's id and name,
+# and the direction.
 _FRAME = schemas.MavlinkFrameMsg
 _FRAME_TIME = _key(_FRAME, "time_s")
 _RAW, _NAME, _DIRECTION = (_tag(_FRAME, name, _LEN) for name in ("raw", "name", "direction"))
@@ -305,6 +306,7 @@ _SEQ, _SYSID, _COMPID, _VERSION = (
     tuple(_uint(_tag(_FRAME, name, _VARINT), value) for value in range(256))
     for name in ("seq", "sysid", "compid", "mavlink_version")
 )
+_DIRECTIONS = {name: _packed(_DIRECTION, name.encode()) for name in schemas.TOPIC_MAVLINK}
 _KNOWN_IDS = {
     msgid: _uint(_MSGID, msgid) + _packed(_NAME, name.encode())
     for msgid, name in MESSAGE_NAMES.items()
@@ -317,7 +319,7 @@ def mavlink_records(
     """/mavlink/* records (MavlinkFrame), serialised, of frames sent one way at time_s on
     one endpoint (the link's index): each frame's bytes and header fields."""
     stamp = _double(_FRAME_TIME, time_s)
-    direction_field = _packed(_DIRECTION, direction.encode())
+    direction_field = _DIRECTIONS.get(direction) or _packed(_DIRECTION, direction.encode())
     endpoint_field = _uint(_ENDPOINT, endpoint)
     records = []
     for frame in frames:
