@@ -99,11 +99,6 @@ def _double(key: bytes, value: float) -> bytes:
     return b"" if data == _ZERO_DOUBLE else key + data
 
 
-def _delimited(key: bytes, data: bytes) -> bytes:
-    """A length-delimited field, always written (a nested message that is set)."""
-    return key + _varint(len(data)) + data
-
-
 def _packed(key: bytes, data: bytes) -> bytes:
     """Packed doubles, a string or bytes: left out when empty (proto3)."""
     return key + _varint(len(data)) + data if data else b""
