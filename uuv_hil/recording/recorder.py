@@ -349,7 +349,7 @@ class Recorder:
         channel, event_ids = self._channels[topic], FrameEvents.MSGIDS
         frames = split_frames(raw)
         frame_records = encoding.mavlink_records(time_s, direction, endpoint, frames)
-        with self._lock:  # the events follow their frames, in the order they were logged
+        with self._lock:  # FrameEvents remembers what it saw; events follow their frames
             for frame, data in zip(frames, frame_records, strict=True):
                 records.append((channel, data))
                 if frame.msgid in event_ids:
