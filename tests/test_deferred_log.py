@@ -8,12 +8,15 @@ from pathlib import Path
 
 import pytest
 
+from firmware_stub.codec import VEHICLE_SYSID, decode_tick
+from firmware_stub.hil import LockstepController
 from tests.conftest import ROOT, VEHICLES
 from tests.test_numerical_faults import DIVERGING_SCENARIO
 from uuv_hil.model.plant import DivergenceError
 from uuv_hil.recording.tee import DeferredSink
 from uuv_hil.scenario.config import load_scenario
-from uuv_hil.scenario.runner import run_scenario
+from uuv_hil.scenario.runner import build_law, run_scenario
+from uuv_hil.transport.memory import InProcessLink
 
 SCENARIO = ROOT / "configs" / "scenarios" / "thesis" / "pd_thrusters_case1.toml"
 
@@ -89,3 +92,30 @@ def test_a_failing_run_logs_every_tick_it_had(tmp_path: Path, transport: str) ->
     assert states[-1] == pytest.approx(failure.value.time_s - scenario.dt_s)  # the last good one
     if transport == "mavlink-lockstep":  # the answer to the last tick, queued when it failed
         assert ("to_vehicle", states[-1]) in sink.records
+
+
+class _SendFailsAt(InProcessLink):
+    """The in-process controller's pipe, whose send raises from the tick at time_usec on."""
+
+    def __init__(self, scenario, time_usec: int) -> None:
+        super().__init__(LockstepController(scenario.vehicle, build_law(scenario)))
+        self.time_usec = time_usec
+
+    def send(self, datagram: bytes) -> None:
+        tick = decode_tick(datagram, VEHICLE_SYSID)
+        if tick is not None and tick.time_usec >= self.time_usec:
+            raise OSError(101, "Network is unreachable")
+        super().send(datagram)
+
+
+@pytest.mark.timeout(60)
+def test_a_tick_that_cannot_be_sent_still_logs_its_state() -> None:
+    """A lockstep tick's state is built once its frames are sent; when sending fails, the
+    log still gets the state the tick would have sent."""
+    scenario = replace(load_scenario(SCENARIO), duration_s=1.0, transport="mavlink-lockstep")
+    sink = Capture()
+    period = scenario.control_period_s
+    with pytest.raises(OSError, match="unreachable"):
+        run_scenario(scenario, sink, link=_SendFailsAt(scenario, round(10 * period * 1e6)))
+    states = [t for kind, t in sink.records if kind == "state"]
+    assert states == pytest.approx([k * period for k in range(11)])  # ticks 0..10, 10 unsent

@@ -14,23 +14,37 @@ from firmware_stub.signing import SigningKey, key_from_passphrase, new_signing, 
 from firmware_stub.vehicle import load_vehicle
 from tests.conftest import VEHICLES
 from uuv_hil.hil.lockstep import TickPacker, state_messages
-from uuv_hil.model.plant import Plant
+from uuv_hil.model.plant import Motion, Plant
 from uuv_hil.transport.link import frame_parser
 
 
-def _random_states(n: int) -> list:
-    """Snapshots of a tumbling, drifting thesis vehicle (seeded), zeros included."""
+def _random_plants(n: int, kinematics: str = "full"):
+    """A tumbling, drifting thesis vehicle (seeded), yielded at n + 1 random instants, at
+    rest first (all-zero fields, trailing zeros trimmed)."""
     rng = np.random.default_rng(3)
-    plant = Plant(load_vehicle(VEHICLES / "thesis_uuv.toml"), dt_s=1e-3)
-    states = [plant.state()]  # at rest: all-zero fields, trailing zeros trimmed
+    plant = Plant(load_vehicle(VEHICLES / "thesis_uuv.toml"), dt_s=1e-3, kinematics=kinematics)
+    yield plant
     for _ in range(n):
         plant.x[:3] = rng.normal(0.0, 50.0, 3)
         q = rng.normal(size=4)
-        plant.x[3:7] = q / np.linalg.norm(q)
+        plant.x[3:7] = q / np.linalg.norm(q) if kinematics == "full" else (*q[:3], 0.0)
         plant.x[7:13] = rng.normal(0.0, [2, 2, 2, 3, 3, 3])
         plant.command_thrust(rng.uniform(-40, 40, 4))
-        states.append(plant.state())
-    return states
+        plant.advance(rng.choice([0.0, 1e-3]))  # a fresh force-terms evaluation or the step's
+        yield plant
+
+
+def _random_states(n: int) -> list:
+    return [Motion.of(plant.state()) for plant in _random_plants(n)]
+
+
+@pytest.mark.parametrize("kinematics", ["full", "thesis"])
+def test_the_motion_a_tick_sends_is_the_snapshots(kinematics: str) -> None:
+    """`Plant.motion` (sent before the snapshot is built) is the snapshot's, bit for bit."""
+    for plant in _random_plants(200, kinematics):
+        motion = plant.motion()
+        assert motion == Motion.of(plant.state())
+        assert all(type(v) is float for part in motion[1:] for v in part)
 
 
 def test_tick_frames_are_pymavlinks_bytes_with_advancing_sequence() -> None:

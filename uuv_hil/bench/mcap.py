@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from firmware_stub.vehicle import load_vehicle
 from uuv_hil.bench.registry import Figures, measurement, target
 from uuv_hil.hil.lockstep import state_messages
-from uuv_hil.model.plant import Plant
+from uuv_hil.model.plant import Motion, Plant
 from uuv_hil.recording.recorder import Recorder
 from uuv_hil.recording.synthetic import THESIS_VEHICLE, write_synthetic_run
 
@@ -35,7 +35,8 @@ def write_rate(n_ticks: int, workdir: Path) -> float:
     ticks = []
     for _ in range(n_ticks):
         state = plant.state()
-        frames = [m.pack(encoder) for m in state_messages(state, round(state.time_s * 1e6))]
+        motion = Motion.of(state)
+        frames = [m.pack(encoder) for m in state_messages(motion, round(state.time_s * 1e6))]
         ticks.append((state, vehicle.thrust_curve.pwm(state.thrust_commanded_n), frames))
         plant.advance(1.0 / LOG_RATE_HZ)
     reference = ticks[0][0].eta

@@ -38,7 +38,7 @@ from firmware_stub.control_law import Demand
 from firmware_stub.signing import SIGNATURE_REFUSED, SigningKey, describe_refused, new_signing, sign
 from firmware_stub.vehicle import Vehicle
 from firmware_stub.vehicle_math import mat_vec, quaternion_rotation_rows
-from uuv_hil.model.plant import VehicleState
+from uuv_hil.model.plant import Motion
 from uuv_hil.signing import RefusalReporter
 from uuv_hil.transport.faults import FaultyLink, LinkFaults
 from uuv_hil.transport.link import Link, frame_parser
@@ -79,28 +79,25 @@ class LockstepOptions:
     retransmit_s: float = DEFAULT_RETRANSMIT_S
 
 
-def tick_fields(state: VehicleState, time_usec: int) -> tuple[tuple, tuple]:
+def tick_fields(motion: Motion, time_usec: int) -> tuple[tuple, tuple]:
     """What the controller sees of one tick, as the payloads of its two frames in wire order:
     LOCAL_POSITION_NED (x, y, z and the NED velocity, float32), then HIL_STATE_QUATERNION
     (`firmware_stub.codec.hil_state_fields`: the quaternion and body rates, float32, and a
     coarser position for controllers that read only it). The second is the tick's last
     frame: the one to answer.
     """
-    quaternion, nu = state.quaternion.tolist(), state.nu.tolist()
+    quaternion, nu, position = motion.quaternion, motion.nu, motion.position_ned
     # v_ned = R_b^n(q) v on floats (numpy's 3 x 3 product costs more than the tick's
     # arithmetic; it rounds its last bit differently, which float32 and cm/s never show)
     v_ned = mat_vec(quaternion_rotation_rows(*quaternion), nu[:3])
-    position = state.eta[:3].tolist()
     local_position = (time_usec // 1000, *position, *v_ned)
-    hil_state = hil_state_fields(
-        time_usec, quaternion, nu[3:], position, v_ned, state.nu_dot[:3].tolist()
-    )
+    hil_state = hil_state_fields(time_usec, quaternion, nu[3:], position, v_ned, motion.nu_dot[:3])
     return local_position, hil_state
 
 
-def state_messages(state: VehicleState, time_usec: int) -> list[Message]:
+def state_messages(motion: Motion, time_usec: int) -> list[Message]:
     """The tick's two frames as pymavlink messages (see `tick_fields`)."""
-    local_position, hil_state = tick_fields(state, time_usec)
+    local_position, hil_state = tick_fields(motion, time_usec)
     return [
         mavlink.MAVLink_local_position_ned_message(*local_position),
         hil_state_message(hil_state),
@@ -120,10 +117,10 @@ class TickPacker:
                 FramePacker(mavlink.MAVLink_hil_state_quaternion_message, encoder),
             )
 
-    def pack(self, state: VehicleState, time_usec: int) -> list[bytes]:
+    def pack(self, motion: Motion, time_usec: int) -> list[bytes]:
         if self._packers is None:
-            return [pack_message(msg, self.encoder) for msg in state_messages(state, time_usec)]
-        local_position, hil_state = tick_fields(state, time_usec)
+            return [pack_message(msg, self.encoder) for msg in state_messages(motion, time_usec)]
+        local_position, hil_state = tick_fields(motion, time_usec)
         return [self._packers[0].pack(*local_position), self._packers[1].pack(*hil_state)]
 
 
@@ -196,14 +193,14 @@ class LockstepSession:
         if self.options.faults is not None and self.options.faults.active:
             self.link = FaultyLink(self.link, self.options.faults, self.clock)
 
-    def exchange(self, tick: int, state: VehicleState, time_usec: int) -> Demand:
-        """Send tick `tick`'s state and return the controller's answer for it."""
-        self.time_s = state.time_s
+    def exchange(self, tick: int, motion: Motion, time_usec: int) -> Demand:
+        """Send tick `tick`'s motion and return the controller's answer for it."""
+        self.time_s = motion.time_s
         frames = []
-        if state.time_s >= self._next_heartbeat_s:
+        if motion.time_s >= self._next_heartbeat_s:
             frames.append(pack_message(self._heartbeat(), self._encoder))
             self._next_heartbeat_s += HEARTBEAT_PERIOD_S
-        frames += self._tick_packer.pack(state, time_usec)
+        frames += self._tick_packer.pack(motion, time_usec)
         self._send_tick(frames)
         if self.idle is not None:
             self.idle()

@@ -12,6 +12,7 @@ changes them: a lockstep tick and a SITL frame both advance, then take the snaps
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,6 +60,28 @@ class VehicleState:
     @property
     def depth_m(self) -> float:
         return float(self.eta[2])
+
+
+class Motion(NamedTuple):
+    """Where the vehicle is and how it moves at one instant, as floats: what ideal navigation
+    sensors read, and all a lockstep tick sends (`uuv_hil.hil.lockstep.tick_fields`)."""
+
+    time_s: float
+    position_ned: list[float]  # x y z, m
+    quaternion: list[float]  # body -> NED, scalar first
+    nu: list[float]  # [u v w p q r] m/s, rad/s (body FRD)
+    nu_dot: list[float]  # body-frame acceleration
+
+    @classmethod
+    def of(cls, state: VehicleState) -> Motion:
+        """A snapshot's motion (what `Plant.motion` gives at the snapshot's instant)."""
+        return cls(
+            state.time_s,
+            state.eta[:3].tolist(),
+            state.quaternion.tolist(),
+            state.nu.tolist(),
+            state.nu_dot.tolist(),
+        )
 
 
 class Plant:
@@ -191,6 +214,19 @@ class Plant:
         """The body acceleration at this instant: `state().nu_dot` without the snapshot."""
         return self._force_terms()[1]
 
+    def motion(self) -> Motion:
+        """`Motion.of(self.state())`, the same floats, at a tenth of the snapshot's cost."""
+        xs = self.x.tolist()
+        if self.kinematics == "thesis":
+            quaternion = quaternion_from_euler(*xs[3:6]).tolist()
+        else:
+            quaternion = xs[3:7]
+        nu_dot = self._force_terms()[1].tolist()
+        return Motion(self.time_s, xs[0:3], quaternion, xs[7:13], nu_dot)
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(self)
+
     def state(self) -> VehicleState:
         """The current snapshot, with the force terms and acceleration at this instant.
 
@@ -219,3 +255,27 @@ class Plant:
             forces=ForceTerms(*F),
             current_ned_m_s=current[:3],
         )
+
+
+class Snapshot:
+    """The plant at one instant: its `Motion` at once, its `VehicleState` when first asked
+    for. A lockstep tick sends the motion, and the state (force terms, thrusters: ten times
+    the motion's cost) is built while the controller works out its answer.
+
+    The state must be asked for before the plant is commanded or advanced: it is the
+    plant's state at that moment (`state` raises once the plant has stepped).
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        self._plant = plant
+        self._steps = plant.steps
+        self.motion = plant.motion()
+        self._state: VehicleState | None = None
+
+    @property
+    def state(self) -> VehicleState:
+        if self._state is None:
+            if self._plant.steps != self._steps:
+                raise RuntimeError("snapshot: the plant has moved on since it was taken")
+            self._state = self._plant.state()
+        return self._state

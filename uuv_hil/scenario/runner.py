@@ -23,7 +23,7 @@ from firmware_stub.hil import LockstepController
 from firmware_stub.mission import Mission
 from firmware_stub.vehicle_math import DOF_NAMES, NU_NAMES, WRENCH_NAMES, pose_error
 from uuv_hil.hil.lockstep import LockstepOptions, LockstepSession
-from uuv_hil.model.plant import Plant, VehicleState
+from uuv_hil.model.plant import Plant, Snapshot, VehicleState
 from uuv_hil.recording.tee import DeferredSink, RunSink
 from uuv_hil.scenario.config import (
     Autopilot,
@@ -70,7 +70,7 @@ def build_plant(scenario: Scenario) -> Plant:
 class Commander(Protocol):
     """Where a tick's demand comes from (one per transport)."""
 
-    def command(self, tick: int, state: VehicleState) -> Demand: ...
+    def command(self, tick: int, snapshot: Snapshot) -> Demand: ...
 
 
 class DirectCommander:
@@ -81,7 +81,8 @@ class DirectCommander:
         self.law = law
         self.idle = idle
 
-    def command(self, tick: int, state: VehicleState) -> Demand:
+    def command(self, tick: int, snapshot: Snapshot) -> Demand:
+        state = snapshot.state
         demand = self.law.demand(state.time_s, state.eta, state.nu)
         self.idle()
         return demand
@@ -109,12 +110,13 @@ class LockstepCommander(AbstractContextManager["LockstepCommander"]):
     def __exit__(self, *exc: object) -> None:
         self.session.finish()
 
-    def command(self, tick: int, state: VehicleState) -> Demand:
-        demand = self.session.exchange(tick, state, round(tick * 1e6 / self.rate_hz))
+    def command(self, tick: int, snapshot: Snapshot) -> Demand:
+        time_usec = round(tick * 1e6 / self.rate_hz)
+        demand = self.session.exchange(tick, snapshot.motion, time_usec)
         if self.reference is None:
             return demand
         # on the tick's critical path: floats, and the Demand built at once (not `replace`)
-        error = np.array(pose_error(state.eta.tolist(), self._reference_rows))
+        error = np.array(pose_error(snapshot.state.eta.tolist(), self._reference_rows))
         return Demand(demand.wrench, demand.thrust_n, demand.apply_wrench, self.reference, error)
 
 
@@ -123,21 +125,17 @@ def build_commander(
     link: Link | None,
     options: LockstepOptions,
     log: DeferredSink | None,
+    idle: Callable[[], None],
 ) -> AbstractContextManager[Commander]:
     """The scenario's transport; for lockstep over `link`, or to the scenario's own law
-    in-process (an in-memory pipe) when link is None. The queued log is written while the
-    controller works (lockstep: once the tick is sent)."""
-    idle = log.drain if log is not None else _nothing
+    in-process (an in-memory pipe) when link is None. `idle` (the queued log) runs while
+    the controller works (lockstep: once the tick is sent)."""
     if scenario.transport == Transport.DIRECT:
         return nullcontext(DirectCommander(build_law(scenario), idle))
     link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
     options = replace(options, faults=scenario.faults)
     session = LockstepSession(link, scenario.vehicle, options, log, idle=idle)
     return LockstepCommander(scenario, session)
-
-
-def _nothing() -> None:
-    """Nothing queued to write (a run without a log)."""
 
 
 def run_scenario(
@@ -160,13 +158,23 @@ def run_scenario(
     first: Demand | None = None
     options = lockstep or LockstepOptions()
     log = None if recorder is None else DeferredSink(recorder)
+    snapshot = logged = plant.snapshot()
+
+    def write_log() -> None:
+        """The commander's idle: the tick's state and what is queued, written while the
+        controller works (lockstep: after the tick is sent, so its state is built then)."""
+        nonlocal logged
+        if log is not None:
+            log.state(snapshot.state)
+            logged = snapshot
+            log.drain()
+
     try:
-        with build_commander(scenario, link, options, log) as commander:
+        with build_commander(scenario, link, options, log, write_log) as commander:
             for tick in range(ticks):
-                state = plant.state()
-                if log is not None:
-                    log.state(state)
-                demand = commander.command(tick, state)
+                snapshot = plant.snapshot()
+                demand = commander.command(tick, snapshot)
+                state = snapshot.state  # taken before the demand moves the plant
                 if first is None:
                     first = demand
                 apply_demand(plant, demand)
@@ -181,8 +189,10 @@ def run_scenario(
         if log is not None:
             log.state(final)
     finally:
-        if log is not None:
-            log.drain()  # also when the run failed: the log keeps every tick it had
+        if log is not None:  # also when the run failed: the log keeps every tick it had
+            if logged is not snapshot:  # it failed before the tick's idle
+                log.state(snapshot.state)
+            log.drain()
     return summarise(scenario, final, first, trace)
 
 
