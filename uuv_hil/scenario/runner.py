@@ -89,19 +89,30 @@ class DirectCommander:
 
 
 class LockstepCommander(AbstractContextManager["LockstepCommander"]):
-    """Transport `mavlink-lockstep`: one MAVLink exchange per tick (docs/lockstep.md).
+    """Transport `mavlink-lockstep`: one MAVLink exchange per tick (docs/lockstep.md), over
+    its own session.
 
     Entering connects the session, leaving finishes it. The answer carries only thrusts or
     a wrench; the reference is the scenario's, and the error is computed here from it, for
-    the log.
+    the log, while the controller works (after `idle`, the caller's).
     """
 
-    def __init__(self, scenario: Scenario, session: LockstepSession) -> None:
-        self.session = session
+    def __init__(
+        self,
+        scenario: Scenario,
+        link: Link,
+        options: LockstepOptions,
+        log: DeferredSink | None,
+        idle: Callable[[], None],
+    ) -> None:
+        self.session = LockstepSession(link, scenario.vehicle, options, log, idle=self._idle)
         self.rate_hz = scenario.control_rate_hz
+        self.idle = idle
         c = scenario.controller
         self.reference = None if c.reference_eta is None else np.asarray(c.reference_eta)
         self._reference_rows = None if self.reference is None else self.reference.tolist()
+        self._snapshot: Snapshot | None = None
+        self._error: np.ndarray | None = None
 
     def __enter__(self) -> LockstepCommander:
         self.session.connect()
@@ -111,13 +122,23 @@ class LockstepCommander(AbstractContextManager["LockstepCommander"]):
         self.session.finish()
 
     def command(self, tick: int, snapshot: Snapshot) -> Demand:
+        self._snapshot = snapshot
         time_usec = round(tick * 1e6 / self.rate_hz)
         demand = self.session.exchange(tick, snapshot.motion, time_usec)
         if self.reference is None:
             return demand
-        # on the tick's critical path: floats, and the Demand built at once (not `replace`)
-        error = np.array(pose_error(snapshot.state.eta.tolist(), self._reference_rows))
-        return Demand(demand.wrench, demand.thrust_n, demand.apply_wrench, self.reference, error)
+        # the Demand built at once (not `replace`): on the tick's critical path
+        return Demand(
+            demand.wrench, demand.thrust_n, demand.apply_wrench, self.reference, self._error
+        )
+
+    def _idle(self) -> None:
+        """While the controller works (the session calls it once the tick is sent): the
+        caller's idle, then the tick's error."""
+        self.idle()
+        if self._reference_rows is not None and self._snapshot is not None:
+            eta = self._snapshot.state.eta.tolist()
+            self._error = np.array(pose_error(eta, self._reference_rows))
 
 
 def build_commander(
@@ -133,9 +154,7 @@ def build_commander(
     if scenario.transport == Transport.DIRECT:
         return nullcontext(DirectCommander(build_law(scenario), idle))
     link = link or InProcessLink(LockstepController(scenario.vehicle, build_law(scenario)))
-    options = replace(options, faults=scenario.faults)
-    session = LockstepSession(link, scenario.vehicle, options, log, idle=idle)
-    return LockstepCommander(scenario, session)
+    return LockstepCommander(scenario, link, replace(options, faults=scenario.faults), log, idle)
 
 
 def run_scenario(
