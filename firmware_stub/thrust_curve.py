@@ -13,6 +13,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 
@@ -32,12 +33,14 @@ class ThrustCurve:
     poly_coeffs: tuple[float, ...] = ()
     # Knots (thrust, pwm) of the inverse map, both sides of neutral in one increasing table.
     _inverse: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
-    # The same knots as Python floats, for `pwm_values`.
-    _inverse_lists: tuple[list[float], list[float]] = field(init=False, repr=False, compare=False)
+    # The same knots as Python floats, and each interval's slope, for `pwm_values`.
+    _inverse_floats: tuple[list[float], list[float], list[float]] = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_inverse", self._inverse_knots())
-        object.__setattr__(self, "_inverse_lists", tuple(k.tolist() for k in self._inverse))
+        object.__setattr__(self, "_inverse_floats", self._inverse_slopes())
 
     def _inverse_knots(self) -> tuple[np.ndarray, np.ndarray]:
         """Tabulate `thrust` once and invert it, so `pwm` is a single interpolation.
@@ -56,6 +59,17 @@ class ThrustCurve:
         thrust_knots = np.concatenate([rev_f, [0.0, 0.0], fwd_f])
         pwm_knots = np.concatenate([rev_pwm, [rev_pwm[-1], fwd_pwm[0]], fwd_pwm])
         return thrust_knots, pwm_knots
+
+    def _inverse_slopes(self) -> tuple[list[float], list[float], list[float]]:
+        """The inverse's knots as floats and the slope of each interval between them, as
+        numpy's interp works it out ((pwm[j+1] - pwm[j]) / (f[j+1] - f[j])); 0 where two
+        knots share a force (no force falls between them)."""
+        forces, pwms = (knots.tolist() for knots in self._inverse)
+        slopes = [
+            (pwm1 - pwm0) / (f1 - f0) if f1 != f0 else 0.0
+            for (f0, f1), (pwm0, pwm1) in zip(pairwise(forces), pairwise(pwms), strict=True)
+        ]
+        return forces, pwms, slopes
 
     @property
     def pwm_min(self) -> float:
@@ -103,21 +117,18 @@ class ThrustCurve:
         A few times cheaper than `pwm` for a vehicle's handful of thrusters, where numpy's
         per-call cost is all there is: the run log inverts the curve on every state it logs.
         """
-        forces, pwms = self._inverse_lists
-        neutral, last = float(self.pwm_neutral), len(forces) - 1
+        forces, pwms, slopes = self._inverse_floats
+        lowest, highest, neutral = forces[0], forces[-1], float(self.pwm_neutral)
         out = []
         for f in thrust_n:
             if not (f > 0.0 or f < 0.0):  # zero and NaN: neutral
                 out.append(neutral)
-            elif f < forces[0]:
+            elif f < lowest:
                 out.append(pwms[0])
-            elif f >= forces[last]:
-                out.append(pwms[last])
+            elif f >= highest:
+                out.append(pwms[-1])
             else:
                 j = bisect_right(forces, f) - 1  # forces[j] <= f < forces[j + 1]
-                if forces[j] == f:
-                    out.append(pwms[j])
-                else:
-                    slope = (pwms[j + 1] - pwms[j]) / (forces[j + 1] - forces[j])
-                    out.append(slope * (f - forces[j]) + pwms[j])
+                knot = forces[j]
+                out.append(pwms[j] if knot == f else slopes[j] * (f - knot) + pwms[j])
         return out
