@@ -117,18 +117,14 @@ def test_frame_records_are_upbs_bytes() -> None:
         assert frame_records(state) == _upb_frames(state)
     # A longer eta gives its first three; an unloggable time or quaternion fails alike.
     state = dataclasses.replace(_state(rng), time_s=2.5)
-    assert frame_records(dataclasses.replace(state, eta=np.ones(9))) == _upb_frames(
-        dataclasses.replace(state, eta=np.ones(9))
-    )
-    for bad in (dataclasses.replace(state, time_s=math.nan), replace_quaternion(state, 3)):
+    longer = dataclasses.replace(state, eta=np.ones(9))
+    assert frame_records(longer) == _upb_frames(longer)
+    nan_time = dataclasses.replace(state, time_s=math.nan)
+    for bad in (nan_time, dataclasses.replace(state, quaternion=np.ones(3))):
         with pytest.raises(ValueError):
             _upb_frames(bad)
         with pytest.raises(ValueError):
             frame_records(bad)
-
-
-def replace_quaternion(state: VehicleState, n: int) -> VehicleState:
-    return dataclasses.replace(state, quaternion=np.ones(n))
 
 
 def thruster_outputs(
