@@ -115,12 +115,15 @@ def test_frame_records_are_upbs_bytes() -> None:
         if i % 7 == 0:
             state = dataclasses.replace(state, eta=np.zeros(6), quaternion=-np.zeros(4))
         assert frame_records(state) == _upb_frames(state)
-    # A longer eta gives its first three; an unloggable time or quaternion fails alike.
+    # A longer eta gives its first three; an unloggable time, eta or quaternion fails alike.
     state = dataclasses.replace(_state(rng), time_s=2.5)
     longer = dataclasses.replace(state, eta=np.ones(9))
     assert frame_records(longer) == _upb_frames(longer)
-    nan_time = dataclasses.replace(state, time_s=math.nan)
-    for bad in (nan_time, dataclasses.replace(state, quaternion=np.ones(3))):
+    for bad in (
+        dataclasses.replace(state, time_s=math.nan),
+        dataclasses.replace(state, eta=np.ones(2)),
+        dataclasses.replace(state, quaternion=np.ones(3)),
+    ):
         with pytest.raises(ValueError):
             _upb_frames(bad)
         with pytest.raises(ValueError):
