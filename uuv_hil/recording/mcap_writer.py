@@ -1,107 +1,227 @@
-"""An `mcap.writer.Writer` whose `add_message` costs one struct call instead of a dozen.
+"""An `mcap.writer.Writer` whose messages and chunk closes cost a fraction of the library's.
 
-The library's `add_message` builds a `Message` record object, writes it field by field
+The library's `add_message` builds a `Message` record object and writes it field by field
 through `RecordBuilder` (a struct call and a buffer write each, then a seek back to fill in
-the length) and updates the chunk's message index and the statistics in `ChunkBuilder`.
-Here the record's fixed part is packed at once and the same bookkeeping is done inline, and
-a chunk's message indexes are packed at once when it closes; the file is byte for byte the
-one the library writes (tests/test_mcap_writer.py checks it). Everything else (chunk
-compression, chunk index, summary, footer) is the library's.
+the length), updating the chunk's message index and the statistics per message. Closing a
+chunk (`Writer.__finalize_chunk`) makes a new zstd context, copies the compressed chunk
+through a `RecordBuilder`, writes each message index field by field and flushes three times.
+
+Here a message is one struct call and two buffer writes, its chunk's start and end time are
+updated once per group of one log time, and the statistics once per chunk; a chunk is
+compressed from its buffer in place by one reused `ZstdCompressor` (level 3, the bytes
+`zstandard.compress` gives), its record written straight to the stream, and all its message
+indexes packed into one write. The file is byte for byte the one the library writes
+(tests/test_mcap_writer.py checks it): this mirrors mcap 1.6.0 (`Writer.__finalize_chunk`,
+`Chunk.write`, `MessageIndex.write`, `ChunkIndex`), reaching into the library's private
+(name-mangled) writer state. Schemas, channels, metadata, attachments, the summary and
+footer stay the library's.
 """
 
 from __future__ import annotations
 
 import struct
+import zlib
 from collections.abc import Sequence
-from itertools import chain
 from typing import Any
 
-from mcap.data_stream import RecordBuilder
+import zstandard
 from mcap.opcode import Opcode
-from mcap.records import MessageIndex
-from mcap.writer import Writer
+from mcap.records import ChunkIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 # opcode, record length, channel id, sequence, log time, publish time; then the data.
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _MESSAGE_FIELDS_LEN = _MESSAGE_HEAD.size - 9  # the record length counts all but opcode+length
-_HEAD_PACK = _MESSAGE_HEAD.pack
 _OPCODE_MESSAGE = int(Opcode.MESSAGE)
-# opcode, record length, channel id, byte length of the (log time, offset) pairs; then those.
-_INDEX_HEAD = struct.Struct("<BQHI")
-_INDEX_FIELDS_LEN = _INDEX_HEAD.size - 9
 _OPCODE_INDEX = int(Opcode.MESSAGE_INDEX)
-
-
-class _PackedMessageIndex(MessageIndex):
-    """A chunk's message index of one channel, written with one struct call.
-
-    `MessageIndex.write` makes two calls per message; a chunk holds thousands.
-    """
-
-    def write(self, stream: RecordBuilder) -> None:
-        pairs = len(self.records) * 16
-        head = _INDEX_HEAD.pack(_OPCODE_INDEX, _INDEX_FIELDS_LEN + pairs, self.channel_id, pairs)
-        body = struct.pack(f"<{2 * len(self.records)}Q", *chain.from_iterable(self.records))
-        stream.write(head + body)
+_OPCODE_CHUNK = int(Opcode.CHUNK)
+_INDEX_HEAD_LEN = 15  # opcode, record length, channel id, byte length of the pairs
+_ZSTD_LEVEL = 3  # zstandard.compress's default, which the library uses
+_COMPRESSION_NAMES = {CompressionType.ZSTD: "zstd", CompressionType.NONE: ""}
 
 
 class ChunkedWriter(Writer):
-    """A chunked MCAP writer (the library's `Writer`) with a fast `add_message`."""
+    """A chunked MCAP writer (the library's `Writer`) with fast messages and chunk closes;
+    zstd or no compression."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        # The library keeps these private; both objects live as long as the writer.
-        self._chunk = self._Writer__chunk_builder  # type: ignore[attr-defined]
-        self._statistics = self._Writer__statistics  # type: ignore[attr-defined]
-        if self._chunk is None:
+        # The library keeps these private; all live as long as the writer.
+        chunk_builder = self._Writer__chunk_builder  # type: ignore[attr-defined]
+        if chunk_builder is None:
             raise ValueError("ChunkedWriter writes chunks: use_chunking must stay True")
+        compression = self._Writer__compression  # type: ignore[attr-defined]
+        if compression not in _COMPRESSION_NAMES:
+            raise ValueError(f"ChunkedWriter compresses with zstd or not at all, not {compression}")
+        self._statistics = self._Writer__statistics  # type: ignore[attr-defined]
+        self._stream = self._Writer__stream  # type: ignore[attr-defined]
+        self._chunk_indexes: list[ChunkIndex] = self._Writer__chunk_indices  # type: ignore[attr-defined]
         self._max_chunk_bytes: int = self._Writer__chunk_size  # type: ignore[attr-defined]
+        self._crcs: bool = self._Writer__enable_crcs  # type: ignore[attr-defined]
+        self._data_crcs: bool = self._Writer__enable_data_crcs  # type: ignore[attr-defined]
+        index_types = self._Writer__index_types  # type: ignore[attr-defined]
+        self._message_indexes = bool(index_types & IndexType.MESSAGE)
+        # The open chunk: the builder's buffer, kept across chunks (the library writes the
+        # schemas and channels registered mid-chunk into it too), the (log time, offset) pairs
+        # of each channel's messages in it, flat and in first-message order, and its times.
+        self._buffer = chunk_builder.record_writer._buffer
+        self._indexes: dict[int, list[int]] = {}
+        self._start_time = self._end_time = 0
+        self._compression = _COMPRESSION_NAMES[compression]
+        self._compress = (
+            zstandard.ZstdCompressor(level=_ZSTD_LEVEL).compress
+            if compression is CompressionType.ZSTD
+            else None
+        )
+        name = self._compression.encode()
+        # opcode, record length, start and end time, uncompressed size and crc, compression;
+        # then the compressed length and data.
+        self._chunk_head = struct.Struct(f"<BQQQQII{len(name)}sQ")
+        self._chunk_name = name
 
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
     ) -> None:
         """Append a Message record to the open chunk, as `Writer.add_message` does."""
-        self.add_messages(log_time, publish_time, ((channel_id, data, sequence),))
+        self.add_messages(log_time, publish_time, ((channel_id, data),), {channel_id: sequence})
 
     def add_messages(
-        self, log_time: int, publish_time: int, records: Sequence[tuple[int, bytes, int]]
+        self,
+        log_time: int,
+        publish_time: int,
+        records: Sequence[tuple[int, bytes]],
+        sequences: dict[int, int],
     ) -> None:
-        """Append Message records (channel id, data, sequence) of one log and publish time,
-        in order: `Writer.add_message` for each, with the statistics updated once."""
-        stats, chunk = self._statistics, self._chunk
-        if stats.message_count == 0 or log_time < stats.message_start_time:
-            stats.message_start_time = log_time
-        if log_time > stats.message_end_time:
-            stats.message_end_time = log_time
-        stats.message_count += len(records)
-        counts, indices, pack = stats.channel_message_counts, chunk.message_indices, _HEAD_PACK
-        for channel_id, data, sequence in records:
-            counts[channel_id] += 1
-            if chunk.num_messages == 0 or log_time < chunk.message_start_time:
-                chunk.message_start_time = log_time
-            if log_time > chunk.message_end_time:
-                chunk.message_end_time = log_time
-            # The chunk's RecordBuilder buffer (replaced at each chunk close): its properties
-            # and write() are a Python call each, which is what this class saves.
-            buffer = chunk.record_writer._buffer
-            offset = buffer.tell()
-            index = indices.get(channel_id)
+        """Append Message records (channel id, data) of one log and publish time, in order,
+        each numbered from sequences[channel id], which is advanced: `Writer.add_message`
+        for each, but the chunk's times are updated once and the statistics at its close."""
+        if not records:
+            return
+        indexes = self._indexes
+        if not indexes:
+            self._start_time = self._end_time = log_time
+        elif log_time < self._start_time:
+            self._start_time = log_time
+        elif log_time > self._end_time:
+            self._end_time = log_time
+        buffer, pack, limit = self._buffer, _MESSAGE_HEAD.pack, self._max_chunk_bytes
+        write = buffer.write
+        offset = buffer.tell()
+        for channel_id, data in records:
+            sequence = sequences[channel_id]
+            sequences[channel_id] = sequence + 1
+            index = indexes.get(channel_id)
             if index is None:
-                index = indices[channel_id] = _PackedMessageIndex(channel_id, [])
-            index.records.append((log_time, offset))
-            chunk.num_messages += 1
+                index = indexes[channel_id] = []
+            index += (log_time, offset)
             length = _MESSAGE_FIELDS_LEN + len(data)
-            buffer.write(
-                pack(_OPCODE_MESSAGE, length, channel_id, sequence, log_time, publish_time)
-            )
-            buffer.write(data)
-            if buffer.tell() > self._max_chunk_bytes:
+            write(pack(_OPCODE_MESSAGE, length, channel_id, sequence, log_time, publish_time))
+            write(data)
+            offset += 9 + length
+            if offset > limit:  # as the library, which checks after every message
                 self.close_chunk()
-                indices = chunk.message_indices
+                self._start_time = self._end_time = log_time  # for the group's rest, if any
+                offset = buffer.tell()
 
     def close_chunk(self) -> None:
         """Write the open chunk and its message indexes now (a no-op if it has no messages).
 
         The library closes a chunk only when it outgrows chunk_size or on `flush`/`finish`.
         """
-        self._Writer__finalize_chunk()  # type: ignore[attr-defined]
+        self._Writer__finalize_chunk()
+
+    def _Writer__finalize_chunk(self) -> None:  # the library's private method, replaced
+        """`Writer.__finalize_chunk` (which `flush`, `finish` and a chunk that outgrows
+        chunk_size call): the same records and bookkeeping, fewer copies and writes."""
+        indexes = self._indexes
+        if not indexes:
+            return
+        stream, buffer = self._stream, self._buffer
+        chunk_start = stream.tell()  # the library's record builder is empty between calls
+        with buffer.getbuffer() as chunk_data:
+            size = len(chunk_data)
+            crc = zlib.crc32(chunk_data) if self._crcs else 0
+            data = chunk_data if self._compress is None else self._compress(chunk_data)
+            compressed_size = len(data)
+            head = self._chunk_head.pack(
+                _OPCODE_CHUNK,
+                self._chunk_head.size - 9 + compressed_size,
+                self._start_time,
+                self._end_time,
+                size,
+                crc,
+                len(self._chunk_name),
+                self._chunk_name,
+                compressed_size,
+            )
+            stream.write(head)
+            stream.write(data)
+            if self._data_crcs:
+                self._add_to_data_crc(head, data)
+        buffer.seek(0)
+        buffer.truncate()
+        chunk_length = len(head) + compressed_size
+        index_start = chunk_start + chunk_length
+        offsets, index_length = self._write_message_indexes(index_start)
+        self._count_chunk()
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=self._start_time,
+                message_end_time=self._end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_length,
+                message_index_offsets=offsets,
+                message_index_length=index_length,
+                compression=self._compression,
+                compressed_size=compressed_size,
+                uncompressed_size=size,
+            )
+        )
+        indexes.clear()
+
+    def _write_message_indexes(self, start: int) -> tuple[dict[int, int], int]:
+        """Write the open chunk's message indexes (one record per channel, in the order of
+        their first message) from stream offset start, in one write if they are written at
+        all: their offsets by channel id and their length."""
+        if not self._message_indexes:
+            return {}, 0
+        offsets, records, position = {}, [], start
+        for channel_id, pairs in self._indexes.items():
+            pairs_length = 8 * len(pairs)
+            offsets[channel_id] = position
+            records.append(
+                struct.pack(
+                    f"<BQHI{len(pairs)}Q",
+                    _OPCODE_INDEX,
+                    _INDEX_HEAD_LEN - 9 + pairs_length,
+                    channel_id,
+                    pairs_length,
+                    *pairs,
+                )
+            )
+            position += _INDEX_HEAD_LEN + pairs_length
+        data = b"".join(records)
+        self._stream.write(data)
+        if self._data_crcs:
+            self._add_to_data_crc(data)
+        return offsets, position - start
+
+    def _count_chunk(self) -> None:
+        """Add the open chunk's messages to the file's statistics, as the library's
+        `add_message` would have message by message."""
+        stats, counts, messages = self._statistics, self._statistics.channel_message_counts, 0
+        for channel_id, pairs in self._indexes.items():
+            counts[channel_id] += len(pairs) // 2
+            messages += len(pairs) // 2
+        if stats.message_count == 0 or self._start_time < stats.message_start_time:
+            stats.message_start_time = self._start_time
+        stats.message_end_time = max(stats.message_end_time, self._end_time)
+        stats.message_count += messages
+        stats.chunk_count += 1
+
+    def _add_to_data_crc(self, *parts: bytes | memoryview) -> None:
+        """Run the library's data section CRC (enable_data_crcs) over what was written."""
+        crc = self._Writer__data_section_crc  # type: ignore[attr-defined]
+        for part in parts:
+            crc = zlib.crc32(part, crc)
+        self._Writer__data_section_crc = crc

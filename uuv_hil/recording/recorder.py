@@ -235,22 +235,17 @@ class Recorder:
         held, self._held = self._held, []
         if self.failure is not None:
             return
-        writer, sequences = self._writer, self._sequence
+        add, sequences, log_time_ns = self._writer.add_messages, self._sequence, schemas.log_time_ns
         with self._guard:
             try:
                 for time_s, publish_ns, records in held:
-                    log_ns = schemas.log_time_ns(time_s)
+                    log_ns = log_time_ns(time_s)
                     if self._chunk_start_ns is None:
                         self._chunk_start_ns = log_ns
                     elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
                         self._close_chunk()
                         self._chunk_start_ns = log_ns
-                    batch = []
-                    for channel, data in records:
-                        sequence = sequences[channel]
-                        sequences[channel] = sequence + 1
-                        batch.append((channel, data, sequence))
-                    writer.add_messages(log_ns, publish_ns, batch)
+                    add(log_ns, publish_ns, records, sequences)
                     self._last_s = time_s
             except OSError as exc:
                 self._fail(exc)
