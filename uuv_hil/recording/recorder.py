@@ -236,19 +236,22 @@ class Recorder:
         if self.failure is not None:
             return
         add, sequences, log_time_ns = self._writer.add_messages, self._sequence, schemas.log_time_ns
+        start_ns, last_s = self._chunk_start_ns, self._last_s  # kept here, set back at the end
         with self._guard:
             try:
                 for time_s, publish_ns, records in held:
                     log_ns = log_time_ns(time_s)
-                    if self._chunk_start_ns is None:
-                        self._chunk_start_ns = log_ns
-                    elif abs(log_ns - self._chunk_start_ns) >= MAX_CHUNK_SPAN_NS:
+                    if start_ns is None:
+                        start_ns = log_ns
+                    elif abs(log_ns - start_ns) >= MAX_CHUNK_SPAN_NS:
+                        self._last_s = last_s
                         self._close_chunk()
-                        self._chunk_start_ns = log_ns
+                        start_ns = log_ns
                     add(log_ns, publish_ns, records, sequences)
-                    self._last_s = time_s
+                    last_s = time_s
             except OSError as exc:
                 self._fail(exc)
+            self._chunk_start_ns, self._last_s = start_ns, last_s
 
     def _flush(self) -> None:
         """Commit what is held and put it on disk (caller holds the lock)."""
