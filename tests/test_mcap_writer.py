@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import zstandard
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import MessageIndex
 from mcap.stream_reader import StreamReader
@@ -103,16 +102,6 @@ def test_the_fast_paths_write_the_same_bytes_as_the_library(seed, options) -> No
     if options.get("index_types") is None:
         assert sum(len(i.records) for i in indexes) == 2500
         assert {i.channel_id for i in indexes} == set(stats.channel_message_counts) != set()
-
-
-def test_a_reused_compressor_compresses_as_zstandard_compress() -> None:
-    rng = random.Random(3)
-    compressor = zstandard.ZstdCompressor(level=3)  # ChunkedWriter's, reused chunk after chunk
-    for size in (0, 1, 200, 4096, 80_000, 131_072, 300_000, 50):
-        text = b"".join(rng.choice((b"state", b"pose", rng.randbytes(8))) for _ in range(size))
-        data = text[:size]
-        assert compressor.compress(data) == zstandard.compress(data)
-        assert compressor.compress(memoryview(data)) == zstandard.compress(data)
 
 
 def test_chunked_writer_refuses_what_it_does_not_write() -> None:

@@ -8,9 +8,11 @@ through a `RecordBuilder`, writes each message index field by field and flushes 
 
 Here a message is one struct call and two buffer writes, its chunk's start and end time are
 updated once per group of one log time, and the statistics once per chunk; a chunk is
-compressed from its buffer in place by one reused `ZstdCompressor` (level 3, the bytes
-`zstandard.compress` gives), its record written straight to the stream, and all its message
-indexes packed into one write. The file is byte for byte the one the library writes
+compressed from its buffer in place (`zstandard.compress`, level 3, as the library), and its
+record and all its message indexes go to the stream in one write. The zstd context is made
+anew per chunk, as the library does: a reused `ZstdCompressor` gives the same bytes but was
+about a fifth slower amid a run's other work (probably its tables are cold by then, where a
+new context zeroes its own just before use). The file is byte for byte the one the library writes
 (tests/test_mcap_writer.py checks it): this mirrors mcap 1.6.0 (`Writer.__finalize_chunk`,
 `Chunk.write`, `MessageIndex.write`, `ChunkIndex`), reaching into the library's private
 (name-mangled) writer state. Schemas, channels, metadata, attachments, the summary and
@@ -36,7 +38,6 @@ _OPCODE_MESSAGE = int(Opcode.MESSAGE)
 _OPCODE_INDEX = int(Opcode.MESSAGE_INDEX)
 _OPCODE_CHUNK = int(Opcode.CHUNK)
 _INDEX_HEAD_LEN = 15  # opcode, record length, channel id, byte length of the pairs
-_ZSTD_LEVEL = 3  # zstandard.compress's default, which the library uses
 _COMPRESSION_NAMES = {CompressionType.ZSTD: "zstd", CompressionType.NONE: ""}
 
 
@@ -60,7 +61,7 @@ class ChunkedWriter(Writer):
         self._crcs: bool = self._Writer__enable_crcs  # type: ignore[attr-defined]
         self._data_crcs: bool = self._Writer__enable_data_crcs  # type: ignore[attr-defined]
         index_types = self._Writer__index_types  # type: ignore[attr-defined]
-        self._message_indexes = bool(index_types & IndexType.MESSAGE)
+        self._write_indexes = bool(index_types & IndexType.MESSAGE)
         # The open chunk: the builder's buffer, kept across chunks (the library writes the
         # schemas and channels registered mid-chunk into it too), the (log time, offset) pairs
         # of each channel's messages in it, flat and in first-message order, and its times.
@@ -68,11 +69,7 @@ class ChunkedWriter(Writer):
         self._indexes: dict[int, list[int]] = {}
         self._start_time = self._end_time = 0
         self._compression = _COMPRESSION_NAMES[compression]
-        self._compress = (
-            zstandard.ZstdCompressor(level=_ZSTD_LEVEL).compress
-            if compression is CompressionType.ZSTD
-            else None
-        )
+        self._compress = zstandard.compress if compression is CompressionType.ZSTD else None
         name = self._compression.encode()
         # opcode, record length, start and end time, uncompressed size and crc, compression;
         # then the compressed length and data.
@@ -154,15 +151,16 @@ class ChunkedWriter(Writer):
                 self._chunk_name,
                 compressed_size,
             )
-            stream.write(head)
-            stream.write(data)
-            if self._data_crcs:
-                self._add_to_data_crc(head, data)
+            chunk_length = len(head) + compressed_size
+            offsets, indexes_data = self._pack_message_indexes(chunk_start + chunk_length)
+            # One write, so one system call for the lot (and one copy of the compressed data).
+            written = b"".join((head, data, indexes_data))
+        stream.write(written)
+        if self._data_crcs:
+            crc = self._Writer__data_section_crc  # type: ignore[attr-defined]
+            self._Writer__data_section_crc = zlib.crc32(written, crc)
         buffer.seek(0)
         buffer.truncate()
-        chunk_length = len(head) + compressed_size
-        index_start = chunk_start + chunk_length
-        offsets, index_length = self._write_message_indexes(index_start)
         self._count_chunk()
         self._chunk_indexes.append(
             ChunkIndex(
@@ -171,7 +169,7 @@ class ChunkedWriter(Writer):
                 chunk_start_offset=chunk_start,
                 chunk_length=chunk_length,
                 message_index_offsets=offsets,
-                message_index_length=index_length,
+                message_index_length=len(indexes_data),
                 compression=self._compression,
                 compressed_size=compressed_size,
                 uncompressed_size=size,
@@ -179,12 +177,12 @@ class ChunkedWriter(Writer):
         )
         indexes.clear()
 
-    def _write_message_indexes(self, start: int) -> tuple[dict[int, int], int]:
-        """Write the open chunk's message indexes (one record per channel, in the order of
-        their first message) from stream offset start, in one write if they are written at
-        all: their offsets by channel id and their length."""
-        if not self._message_indexes:
-            return {}, 0
+    def _pack_message_indexes(self, start: int) -> tuple[dict[int, int], bytes]:
+        """The open chunk's message index records (one per channel, in the order of their
+        first message) to be written from stream offset start, if any are written at all,
+        and their offsets by channel id."""
+        if not self._write_indexes:
+            return {}, b""
         offsets, records, position = {}, [], start
         for channel_id, pairs in self._indexes.items():
             pairs_length = 8 * len(pairs)
@@ -200,11 +198,7 @@ class ChunkedWriter(Writer):
                 )
             )
             position += _INDEX_HEAD_LEN + pairs_length
-        data = b"".join(records)
-        self._stream.write(data)
-        if self._data_crcs:
-            self._add_to_data_crc(data)
-        return offsets, position - start
+        return offsets, b"".join(records)
 
     def _count_chunk(self) -> None:
         """Add the open chunk's messages to the file's statistics, as the library's
@@ -218,10 +212,3 @@ class ChunkedWriter(Writer):
         stats.message_end_time = max(stats.message_end_time, self._end_time)
         stats.message_count += messages
         stats.chunk_count += 1
-
-    def _add_to_data_crc(self, *parts: bytes | memoryview) -> None:
-        """Run the library's data section CRC (enable_data_crcs) over what was written."""
-        crc = self._Writer__data_section_crc  # type: ignore[attr-defined]
-        for part in parts:
-            crc = zlib.crc32(part, crc)
-        self._Writer__data_section_crc = crc
