@@ -99,3 +99,19 @@ def test_non_finite_values_are_refused_or_ignored(make_harness):
     h.advance(1.0)
     assert h.vehicle.armed and ping(h)
     assert abs(h.vehicle.depth_hold.target_depth_m - 2.0) < 0.2
+
+
+def test_a_trim_below_zero_does_not_stop_the_telemetry(make_harness):
+    """A SERVOn_TRIM set below 0 (an AP_Int16 takes it) must not stop SERVO_OUTPUT_RAW (the
+    fuzz bench's PARAM_SETs found it raising). The real firmware (ArduSub 4.7.0-dev) takes
+    -32768 and keeps reporting output 12 at 1500; here it goes out as a uint16 wraps it."""
+    h = make_harness()
+    for name, value in ((b"SERVO12_FUNCTION", 7), (b"SERVO12_TRIM", -32768)):
+        assert of_type(
+            h.send(mavlink.MAVLink_param_set_message(1, 1, name, value, 4)), "PARAM_VALUE"
+        )
+    replies = h.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)[1]
+    h.advance(0.5)
+    servos = of_type(replies + h.drain(), "SERVO_OUTPUT_RAW")
+    assert servos and servos[0].servo12_raw == 32768
+    assert ping(h)

@@ -196,7 +196,9 @@ def scaled_pressure2(s: Snapshot) -> list:
 
 
 def servo_output_raw(s: Snapshot) -> list:
-    pwm = [int(p) for p in s.pwm[:16]] + [0] * (16 - min(len(s.pwm), 16))
+    """The 16 outputs as SRV_Channel's uint16 pulses: an int16 parameter below 0 (a
+    SERVOn_TRIM, MOT_PWM_MIN) wraps as C's conversion does."""
+    pwm = [int(p) & 0xFFFF for p in s.pwm[:16]] + [0] * (16 - min(len(s.pwm), 16))
     servos = {f"servo{i + 1}_raw": pwm[i] for i in range(16)}
     return [
         mavlink.MAVLink_servo_output_raw_message(time_usec=s.usec & 0xFFFFFFFF, port=0, **servos)
