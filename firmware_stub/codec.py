@@ -66,7 +66,7 @@ def int16s(values: Sequence[float], scale: float) -> list[int]:
     rounded = [round(v * scale) for v in values]
     for r in rounded:
         if not -32768 <= r <= 32767:
-            return [min(max(r, -32768), 32767) for r in rounded]
+            return [int16(r) for r in rounded]
     return rounded
 
 
@@ -165,10 +165,10 @@ def decode_controls(controls: Sequence[float], flags: int, vehicle: Vehicle) -> 
     if flags & FLAG_WRENCH:
         wrench = np.asarray(controls[:6], dtype=float) * WRENCH_FULL_SCALE
         return Demand(wrench=wrench, thrust_n=vehicle.L_pinv @ wrench, apply_wrench=True)
-    curve = vehicle.thrust_curve  # each on the side of its sign, as `_full_scale_n`
-    forward, reverse = curve.max_forward_n, curve.max_reverse_n
-    demands = map(float, controls[: vehicle.n_thrusters])
-    thrust = np.array([c * (forward if c >= 0.0 else reverse) for c in demands])
+    demands = [float(c) for c in controls[: vehicle.n_thrusters]]
+    thrust = np.array(
+        [c * s for c, s in zip(demands, _full_scale_n(vehicle, demands), strict=True)]
+    )
     return Demand(wrench=vehicle.L @ thrust, thrust_n=thrust)
 
 

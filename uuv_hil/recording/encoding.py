@@ -139,14 +139,13 @@ def state_record(state: VehicleState) -> bytes:
     if tuple(map(len, vectors)) != _STATE_SIZES:
         return state_message(state).SerializeToString()  # not the model's sizes
     data = np.concatenate(vectors, dtype="<f8").tobytes()
-    time_s, depth_m = _DOUBLE.pack(state.time_s), _DOUBLE.pack(state.depth_m)
     thrust, damping, restoring, coriolis, current_inertia = _TERMS
     return b"".join(
         (
-            b"" if time_s == _ZERO_DOUBLE else _STATE_TIME + time_s,
+            _double(_STATE_TIME, state.time_s),
             _ETA, data[0:48], _NU, data[48:96], _NU_DOT, data[96:144],
             _QUATERNION, data[144:176],
-            b"" if depth_m == _ZERO_DOUBLE else _STATE_DEPTH + depth_m,
+            _double(_STATE_DEPTH, state.depth_m),
             _FORCES_KEY, thrust, data[176:224], damping, data[224:272],
             restoring, data[272:320], coriolis, data[320:368],
             current_inertia, data[368:416],
